@@ -1,0 +1,37 @@
+"""Public strategy: emissions, reception, and the stimulus update of eq. (1).
+
+Convention (docs/model.md): eq. (1) acts on the normalised stimulus s = sigma / W
+(W = camera width in px), so that s and the reception R are both in [0, 1]:
+    s_new(c) = s(c) * (1 + beta) - alpha * R(c),   sigma_new = W * max(s_new, 0).
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .config import Config
+
+
+def reception(config: Config, params, positions, emission, colour):
+    """(R, C) normalised reception of each colour at each robot.
+
+    positions (R, 2) m; emission (R,) closeness in [0, 1] sent by robots in S2 (0 = silent);
+    colour (R,) the emitted colour. A message from j reaches i when 0 < r_ij <= range; its
+    strength 1/r^2 (Webots radio) is capped at `saturation` and divided by it, so a close
+    neighbour counts 1; R(c) = min(1, sum_j strength_ij * emission_j [colour_j = c]).
+    """
+    n = positions.shape[0]
+    diff = positions[:, None, :] - positions[None, :, :]
+    r2 = jnp.sum(diff**2, axis=-1)                                             # (R, R)
+    heard = (r2 <= params.comm_range**2) & ~jnp.eye(n, dtype=bool) & (emission[None, :] > 0)
+    strength = jnp.minimum(1.0 / jnp.maximum(r2, 1e-12), params.saturation) / params.saturation
+    weight = jnp.where(heard, strength * emission[None, :], 0.0)               # (R, R)
+    onehot = (colour[:, None] == jnp.arange(config.n_colours)).astype(jnp.float32)  # (R, C)
+    return jnp.minimum(weight @ onehot, 1.0)
+
+
+def modulate(config: Config, params, stimulus, received):
+    """Eq. (1) on stimuli (R, C) px with reception (R, C); returns px, never negative.
+    With alpha = beta = 0 (private strategies) the stimulus is unchanged."""
+    w = config.camera_width
+    s = stimulus / w * (1.0 + params.beta) - params.alpha * received
+    return w * jnp.maximum(s, 0.0)

@@ -1,0 +1,236 @@
+"""Static structure (`Config`) and tunable numbers (`Params`) of the experiment.
+
+`Config` is hashable and fixes shapes and control flow: changing it recompiles.
+`Params` is a pytree of float32 arrays: any values (and a leading batch axis of
+several settings) run through one compilation.
+
+Sources of every default are in docs/model.md; the short form is in the comments.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import numpy as np
+
+BACKENDS = ("planar", "mjx")
+CAMERA_MODES = ("occlusion", "interval")
+CHOICE_RULES = ("unbiased", "ordered")
+
+# Webots e-puck distance-sensor look-up table: distance (m) -> reading.
+IR_LUT_DISTANCE = (0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07)
+IR_LUT_VALUE = (4095.0, 2133.0, 1466.0, 601.0, 384.0, 235.0, 158.0, 120.0, 104.0, 67.0)
+# e-puck IR headings from the front, counter-clockwise positive (rad): ps0..ps7.
+IR_HEADINGS = (-0.30, -0.80, -1.57, -2.64, 2.64, 1.57, 0.80, 0.30)
+# Braitenberg weights of the reference controller: right wheel W[0:8], left W[8:16].
+BRAITENBERG_W = (5.0, -4.0, -6.0, 3.0, 5.0, 4.0, 4.0, -20.0,
+                 -20.0, -15.0, -5.0, 5.0, 3.0, -5.0, -15.0, -15.0)
+
+
+def _check(cond: bool, field: str, value: Any, allowed: str) -> None:
+    if not cond:
+        raise ValueError(f"{field}={value!r} is out of range: allowed {allowed}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Everything that fixes shapes or control flow. Lengths in metres, times in seconds."""
+
+    n_robots: int = 5
+    n_events: int = 10
+    n_colours: int = 3
+    arena_size: float = 1.6          # side of the square arena (m)
+    dt: float = 0.064                # control step (s)
+    horizon_s: float = 180.0         # episode length (s): 2812 steps at 64 ms
+    backend: str = "planar"          # "planar" | "mjx"
+    camera: str = "occlusion"        # "occlusion" | "interval"
+    choice: str = "unbiased"         # "unbiased" | "ordered" (reference controller)
+    # e-puck body and wheels
+    robot_radius: float = 0.037
+    robot_height: float = 0.045
+    wheel_radius: float = 0.0205
+    axle: float = 0.052
+    max_wheel_speed: float = 1000.0  # e-puck steps/s; 1000 steps/s = 2*pi rad/s
+    # camera
+    camera_width: int = 52
+    camera_height: int = 39
+    camera_fov: float = 0.84         # horizontal field of view (rad)
+    camera_offset: float = 0.03      # mount ahead of the body centre (m)
+    camera_z: float = 0.028          # mount height (m)
+    camera_row: int = 18             # analysed image row (0 = top)
+    # events (tasks)
+    event_radius: float = 0.025
+    event_height: float = 0.1        # our choice: tall enough to be seen across the arena
+    contact_distance: float = 0.95 * 0.025 + 0.035  # centre distance for contact (m)
+    # planar physics
+    contact_iterations: int = 6      # Jacobi passes of the pairwise overlap projection
+    # mjx physics
+    mjx_substeps: int = 8            # mjx.step calls per 64 ms control step
+
+    def __post_init__(self) -> None:
+        for name in ("n_robots", "n_events", "n_colours", "camera_width", "camera_height",
+                     "contact_iterations", "mjx_substeps"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1,
+                   name, v, "an integer >= 1")
+        _check(self.n_colours <= 3, "n_colours", self.n_colours, "1, 2 or 3 (red, green, blue)")
+        for name in ("arena_size", "dt", "horizon_s", "robot_radius", "robot_height",
+                     "wheel_radius", "axle", "max_wheel_speed", "camera_fov", "camera_z",
+                     "event_radius", "event_height", "contact_distance"):
+            v = getattr(self, name)
+            _check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
+                   name, v, "a finite number > 0")
+        _check(math.isfinite(self.camera_offset) and 0 <= self.camera_offset < self.robot_radius,
+               "camera_offset", self.camera_offset, f"[0, robot_radius={self.robot_radius})")
+        _check(self.camera_fov < math.pi, "camera_fov", self.camera_fov, "(0, pi) rad")
+        _check(0 <= self.camera_row < self.camera_height, "camera_row", self.camera_row,
+               f"0 <= row < camera_height={self.camera_height}")
+        _check(self.backend in BACKENDS, "backend", self.backend, f"one of {BACKENDS}")
+        _check(self.camera in CAMERA_MODES, "camera", self.camera, f"one of {CAMERA_MODES}")
+        _check(self.choice in CHOICE_RULES, "choice", self.choice, f"one of {CHOICE_RULES}")
+        _check(self.n_steps >= 1, "horizon_s", self.horizon_s, f">= dt={self.dt}")
+        cell = self.arena_size / self.spawn_grid
+        _check(cell > 2 * self.robot_radius, "n_robots", self.n_robots,
+               f"few enough to place without overlap in a {self.arena_size} m arena")
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps per episode (2812 for 180 s at 64 ms)."""
+        return int(self.horizon_s / self.dt + 1e-9)
+
+    @property
+    def spawn_grid(self) -> int:
+        """Cells per side of the grid robots are placed on at reset (one robot per cell)."""
+        return max(2, math.ceil(math.sqrt(2 * self.n_robots)))
+
+    def replace(self, **changes: Any) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+
+# Params: (name, default, lower bound, upper bound, allow inf, doc). Bounds are inclusive.
+_PARAM_SPEC = (
+    ("theta", 5.0, 0.0, None, False, "initial response threshold (px)"),
+    ("steepness", math.inf, 0.0, None, True, "sigmoid steepness n; inf = deterministic (>0)"),
+    ("delta_theta", 0.0, 0.0, None, False, "threshold decrease per search step (px/step); 0 = fixed"),
+    ("theta_up", 1.0, 0.0, None, False, "threshold increase after a processed task (px), when delta_theta > 0"),
+    ("spec_down", 0.0, 0.0, None, False, "specialisation a: decrease on the processed colour (px)"),
+    ("spec_up", 0.0, 0.0, None, False, "specialisation b: increase on the other colours (px)"),
+    ("alpha", 0.0, 0.0, None, False, "eq. (1) weight of neighbours' reception"),
+    ("beta", 0.0, -1.0, None, False, "eq. (1) gain on the own stimulus"),
+    ("comm_range", 0.4, 0.0, None, False, "radio reception range (m)"),
+    ("saturation", 25.0, 0.0, None, False, "cap of the 1/r^2 signal strength (1/m^2); >0"),
+    ("lost_threshold", 3.0, 0.0, None, False, "S2 -> S1 under this stimulus (px); threshold floor"),
+    ("perform_threshold", 48.0, 0.0, None, False, "S2 -> S3 above this camera stimulus (px)"),
+    ("process_steps", 120.0, 1.0, None, False, "S3 duration (control steps)"),
+    ("work_per_step", 0.02, 0.0, 1.0, False, "event work removed per step in contact; >0"),
+    ("spin_speed", 200.0, 0.0, None, False, "S1 wheel speed (steps/s)"),
+    ("cruise_speed", 300.0, 0.0, None, False, "S2 base wheel speed (steps/s)"),
+    ("steer_gain", 10.0, 0.0, None, False, "S2 chromataxis gain (steps/s per px)"),
+    ("process_speed", 100.0, 0.0, None, False, "S3 wheel speed (steps/s)"),
+)
+PARAM_NAMES = tuple(s[0] for s in _PARAM_SPEC)
+PARAM_DOCS = {s[0]: s[5] for s in _PARAM_SPEC}
+_STRICTLY_POSITIVE = ("steepness", "saturation", "work_per_step")
+
+
+def _allowed(name: str, lo: float, hi: float | None, allow_inf: bool) -> str:
+    text = f"> {lo}" if name in _STRICTLY_POSITIVE else f">= {lo}"
+    if hi is not None:
+        text += f" and <= {hi}"
+    return text + (", inf allowed" if allow_inf else ", finite")
+
+
+class Params:
+    """Tunable numbers as float32 arrays. All fields share one shape: () for one
+    setting, (S,) for a batch of S settings. Units in `PARAM_DOCS`."""
+
+    __slots__ = PARAM_NAMES
+
+    def __init__(self, **values: Any) -> None:
+        unknown = sorted(set(values) - set(PARAM_NAMES))
+        if unknown:
+            raise ValueError(f"unknown Params field(s) {unknown}: allowed {list(PARAM_NAMES)}")
+        arrays = {}
+        for name, default, lo, hi, allow_inf, doc in _PARAM_SPEC:
+            raw = values.get(name, default)
+            try:
+                a = np.asarray(raw, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name}={raw!r} is not a number ({doc})") from None
+            if a.ndim > 1:
+                raise ValueError(f"{name} has shape {a.shape}: allowed a scalar or a 1-D batch")
+            bad = np.isnan(a) | (np.isinf(a) & (not allow_inf))
+            bad |= a < lo
+            if hi is not None:
+                bad |= a > hi
+            if name in _STRICTLY_POSITIVE:
+                bad |= a <= 0
+            if np.any(bad):
+                v = a[bad].flat[0] if a.ndim else float(a)
+                raise ValueError(f"{name}={float(v)!r} is out of range: allowed "
+                                 f"{_allowed(name, lo, hi, allow_inf)} ({doc})")
+            arrays[name] = a.astype(np.float32)
+        shape = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+        for name, a in arrays.items():
+            object.__setattr__(self, name, np.broadcast_to(a, shape).copy())
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Params is immutable: use .replace(...)")
+
+    # ---- pytree ----
+    def _tree_flatten(self):
+        return tuple(getattr(self, n) for n in PARAM_NAMES), None
+
+    @classmethod
+    def _tree_unflatten(cls, aux, leaves):
+        obj = object.__new__(cls)  # no validation: leaves may be tracers
+        for n, leaf in zip(PARAM_NAMES, leaves):
+            object.__setattr__(obj, n, leaf)
+        return obj
+
+    # ---- conveniences ----
+    @property
+    def shape(self) -> tuple:
+        return np.shape(self.theta)
+
+    @property
+    def batch_size(self) -> int | None:
+        """Number of settings, or None for a single unbatched setting."""
+        return self.shape[0] if self.shape else None
+
+    def replace(self, **changes: Any) -> "Params":
+        return Params(**{**self.to_dict(), **changes})
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        return {n: np.asarray(getattr(self, n)) for n in PARAM_NAMES}
+
+    def __getitem__(self, index) -> "Params":
+        if not self.shape:
+            raise IndexError("an unbatched Params has no settings to index")
+        return Params(**{n: np.asarray(getattr(self, n))[index] for n in PARAM_NAMES})
+
+    def __len__(self) -> int:
+        if not self.shape:
+            raise TypeError("an unbatched Params has no length")
+        return self.shape[0]
+
+    @staticmethod
+    def stack(settings: "list[Params]") -> "Params":
+        """Batch single settings along a new leading axis."""
+        if not settings:
+            raise ValueError("Params.stack needs at least one setting")
+        return Params(**{n: np.stack([np.asarray(getattr(p, n)) for p in settings])
+                         for n in PARAM_NAMES})
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{n}={np.asarray(getattr(self, n)).tolist()}" for n in PARAM_NAMES)
+        return f"Params({body})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Params) and all(
+            np.array_equal(getattr(self, n), getattr(other, n)) for n in PARAM_NAMES)
+
+
+jax.tree_util.register_pytree_node(Params, Params._tree_flatten, Params._tree_unflatten)

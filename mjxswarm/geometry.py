@@ -1,0 +1,39 @@
+"""Ray, circle and wall maths shared by the camera and the IR sensors (planar, metres, rad)."""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def ray_circle_distance(origin, angle, centres, radius):
+    """Distance along rays to the first crossing of circles; inf where a ray misses.
+
+    origin: (..., 2) ray origins; angle: (...) ray directions (rad, CCW from +x);
+    centres: (K, 2); radius: scalar or (K,). Returns (..., K) in metres. A ray that
+    starts inside a circle hits it at distance 0.
+    """
+    d = jnp.stack([jnp.cos(angle), jnp.sin(angle)], axis=-1)[..., None, :]   # (..., 1, 2)
+    rel = centres - origin[..., None, :]                                       # (..., K, 2)
+    along = jnp.sum(rel * d, axis=-1)                                          # (..., K)
+    dist2 = jnp.sum(rel * rel, axis=-1)
+    r2 = jnp.asarray(radius) ** 2
+    disc = r2 - (dist2 - along**2)
+    t = along - jnp.sqrt(jnp.maximum(disc, 0.0))
+    inside = dist2 < r2
+    hit = (disc >= 0.0) & (t >= 0.0)
+    return jnp.where(inside, 0.0, jnp.where(hit, t, jnp.inf))
+
+
+def ray_wall_distance(origin, angle, half_size):
+    """Distance along rays from inside the square [-h, h]^2 to its walls. origin (..., 2)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    # A zero component never reaches that pair of walls: divide by a tiny number instead.
+    c = jnp.where(jnp.abs(c) < 1e-9, 1e-9, c)
+    s = jnp.where(jnp.abs(s) < 1e-9, 1e-9, s)
+    tx = (jnp.sign(c) * half_size - origin[..., 0]) / c
+    ty = (jnp.sign(s) * half_size - origin[..., 1]) / s
+    return jnp.maximum(jnp.minimum(tx, ty), 0.0)

@@ -1,0 +1,63 @@
+"""Threshold response, colour choice, adaptation and specialisation."""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .config import Config
+
+
+def response_probability(stimulus, threshold, steepness):
+    """P = s^n / (theta^n + s^n), computed in log space: P = sigmoid(n (ln s - ln theta)).
+
+    Finite for any n > 0 (n = 30, s = 52, theta = 5 gives ~1, never NaN or inf).
+    n = inf is the deterministic step P = [s > theta]. A zero stimulus never responds.
+    """
+    s = jnp.maximum(stimulus, 1e-30)
+    th = jnp.maximum(threshold, 1e-30)
+    deterministic = jnp.isinf(steepness)
+    n = jnp.where(deterministic, 1.0, steepness)
+    p = jax.nn.sigmoid(n * (jnp.log(s) - jnp.log(th)))
+    p = jnp.where(deterministic, (stimulus > threshold).astype(p.dtype), p)
+    return jnp.where(stimulus > 0, p, 0.0)
+
+
+def choose(config: Config, key, probability, stimulus):
+    """(R,) colour each searching robot picks, -1 for none. probability, stimulus: (R, C).
+
+    "unbiased": each colour passes its own draw; the passing colour with the largest
+    stimulus wins, ties broken at random. "ordered" (reference controller): one draw u
+    per robot, colours tested red, green, blue in turn with u < P(c).
+    """
+    n, c = probability.shape
+    k_draw, k_tie = jax.random.split(key)
+    if config.choice == "ordered":
+        u = jax.random.uniform(k_draw, (n, 1))
+        passed = u < probability
+        first = jnp.argmax(passed, axis=1)
+        return jnp.where(jnp.any(passed, axis=1), first, -1).astype(jnp.int32)
+    passed = jax.random.uniform(k_draw, (n, c)) < probability
+    score = jnp.where(passed, stimulus, -jnp.inf)
+    best = jnp.max(score, axis=1, keepdims=True)
+    tied = passed & (score == best)
+    tie_break = jnp.where(tied, jax.random.uniform(k_tie, (n, c)), -1.0)
+    pick = jnp.argmax(tie_break, axis=1)
+    return jnp.where(jnp.any(passed, axis=1), pick, -1).astype(jnp.int32)
+
+
+def adapt_search(params, thresholds, searching):
+    """Colour-blind adaptation: thresholds (R, C) fall by delta_theta for each robot that
+    stays in search this step (searching (R,) bool), floored at the lost threshold."""
+    lowered = jnp.maximum(thresholds - params.delta_theta, params.lost_threshold)
+    return jnp.where(searching[:, None] & (params.delta_theta > 0), lowered, thresholds)
+
+
+def adapt_task(params, thresholds, processed):
+    """After processed tasks, processed (R, C) counts per robot and colour: +theta_up on
+    every colour when adapting (delta_theta > 0); specialisation -a on the processed
+    colour and +b on the others. Floored at the lost threshold."""
+    total = jnp.sum(processed, axis=1, keepdims=True)
+    up = jnp.where(params.delta_theta > 0, params.theta_up, 0.0) * total
+    special = params.spec_up * (total - processed) - params.spec_down * processed
+    changed = jnp.maximum(thresholds + up + special, params.lost_threshold)
+    return jnp.where(total > 0, changed, thresholds)

@@ -1,0 +1,241 @@
+"""Reset, step and whole runs; `simulate` batches settings x runs in one compiled call."""
+from __future__ import annotations
+
+import functools
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from . import comms, controller, events, metrics, policy, sensing
+from .config import PARAM_NAMES, Config, Params
+from .physics import backend
+from .state import S1, S2, S3, SimState
+
+
+def reset(config: Config, params: Params, key) -> SimState:
+    """Initial state of one arena: robots on distinct cells of a spawn grid (jittered,
+    random headings, so they never overlap), events uniform, everyone in S1."""
+    k_cells, k_jitter, k_heading, k_events, k_run = jax.random.split(key, 5)
+    g = config.spawn_grid
+    cell = config.arena_size / g
+    cells = jax.random.permutation(k_cells, g * g)[: config.n_robots]
+    corner = jnp.stack([cells % g, cells // g], axis=-1) * cell - config.arena_size / 2
+    margin = config.robot_radius
+    xy = corner + margin + jax.random.uniform(k_jitter, (config.n_robots, 2)) * (cell - 2 * margin)
+    heading = jax.random.uniform(k_heading, (config.n_robots,), minval=-jnp.pi, maxval=jnp.pi)
+    pose = jnp.concatenate([xy, heading[:, None]], axis=-1).astype(jnp.float32)
+    ev_xy, ev_colour = events.spawn(config, k_events, (config.n_events,))
+    r, c = config.n_robots, config.n_colours
+    return SimState(
+        pose=pose,
+        fsm=jnp.full((r,), S1, jnp.int32),
+        chosen=jnp.full((r,), -1, jnp.int32),
+        timer=jnp.zeros((r,), jnp.int32),
+        thresholds=jnp.broadcast_to(jnp.asarray(params.theta, jnp.float32), (r, c)),
+        emission=jnp.zeros((r,), jnp.float32),
+        events_xy=ev_xy,
+        events_colour=ev_colour,
+        events_work=jnp.ones((config.n_events,), jnp.float32),
+        tasks=jnp.zeros((r,), jnp.int32),
+        distance=jnp.zeros((r,), jnp.float32),
+        state_steps=jnp.zeros((r, 3), jnp.int32),
+        completed=jnp.zeros((), jnp.int32),
+        t=jnp.zeros((), jnp.int32),
+        key=k_run,
+        physics=backend(config).init(config, pose),
+    )
+
+
+class StepInfo(NamedTuple):
+    """What one step saw and did, for trajectories (R robots, C colours)."""
+    pose: jax.Array          # (R, 3) after the step
+    fsm: jax.Array           # (R,) state that drove the step
+    chosen: jax.Array        # (R,)
+    stimulus: jax.Array      # (R, C) camera stimuli (px)
+    stimulus_mod: jax.Array  # (R, C) after eq. (1) (px)
+    thresholds: jax.Array    # (R, C) after the step
+    wheels: jax.Array        # (R, 2) steps/s
+    events_xy: jax.Array     # (M, 2) before the step's respawns
+    events_colour: jax.Array # (M,)
+    completed: jax.Array     # () events processed this step
+
+
+def _take(a, index):
+    """a (R, C) at per-robot colour index (R,); index -1 gives 0."""
+    v = jnp.take_along_axis(a, jnp.maximum(index, 0)[:, None], axis=1)[:, 0]
+    return jnp.where(index >= 0, v, 0.0)
+
+
+def step(config: Config, params: Params, state: SimState):
+    """One 64 ms control step: sense -> decide -> act -> physics -> events.
+    Returns (new state, StepInfo)."""
+    key, k_choice, k_events = jax.random.split(state.key, 3)
+    w = config.camera_width
+    # sense
+    size, centre = sensing.all_stimuli(config, state.pose, state.events_xy, state.events_colour)
+    ir = sensing.ir_readings(config, state.pose)
+    received = comms.reception(config, params, state.pose[:, :2], state.emission, state.chosen)
+    sigma = comms.modulate(config, params, size, received)
+    # decide
+    in_s1, in_s2 = state.fsm == S1, state.fsm == S2
+    probability = policy.response_probability(sigma, state.thresholds, params.steepness)
+    pick = policy.choose(config, k_choice, probability, sigma)
+    start = in_s1 & (pick >= 0)
+    thresholds = policy.adapt_search(params, state.thresholds, in_s1 & ~start)
+    chosen = jnp.where(start, pick, state.chosen)
+    going = in_s2 | start
+    lost = going & (_take(sigma, chosen) < params.lost_threshold)
+    arrive = going & ~lost & (_take(size, chosen) > params.perform_threshold)
+    fsm = jnp.where(start, S2, state.fsm)
+    fsm = jnp.where(lost, S1, jnp.where(arrive, S3, fsm))
+    chosen = jnp.where(lost, -1, chosen)
+    timer = jnp.where(arrive, params.process_steps.astype(jnp.int32), state.timer)
+    # act + physics
+    target = jnp.where(chosen >= 0, _take(centre, chosen), (w - 1) / 2.0)
+    wheels = controller.wheel_speeds(config, params, fsm, target, ir)
+    physics, pose = backend(config).step(config, state.physics, wheels)
+    moved = jnp.sqrt(jnp.sum((pose[:, :2] - state.pose[:, :2]) ** 2, axis=-1))
+    # events
+    ev_xy, ev_colour, ev_work, processed, done = events.process(
+        config, params, k_events, pose[:, :2], state.events_xy, state.events_colour,
+        state.events_work)
+    thresholds = policy.adapt_task(params, thresholds, processed)
+    # S3 countdown, then the emissions heard next step
+    state_steps = state.state_steps + (fsm[:, None] == jnp.arange(3)).astype(jnp.int32)
+    timer = jnp.where(fsm == S3, timer - 1, timer)
+    finished = (fsm == S3) & (timer <= 0)
+    next_fsm = jnp.where(finished, S1, fsm)
+    next_chosen = jnp.where(finished, -1, chosen)
+    emission = jnp.where(next_fsm == S2, _take(size, next_chosen) / w, 0.0)
+    new = SimState(
+        pose=pose, fsm=next_fsm, chosen=next_chosen, timer=timer, thresholds=thresholds,
+        emission=emission, events_xy=ev_xy, events_colour=ev_colour, events_work=ev_work,
+        tasks=state.tasks + jnp.sum(processed, axis=1), distance=state.distance + moved,
+        state_steps=state_steps, completed=state.completed + done, t=state.t + 1, key=key,
+        physics=physics)
+    info = StepInfo(pose=pose, fsm=fsm, chosen=chosen, stimulus=size, stimulus_mod=sigma,
+                    thresholds=thresholds, wheels=wheels, events_xy=state.events_xy,
+                    events_colour=state.events_colour, completed=done)
+    return new, info
+
+
+def final_state(config: Config, params: Params, key) -> SimState:
+    """Run one episode of config.n_steps steps, keeping only the final state."""
+    def body(state, _):
+        return step(config, params, state)[0], None
+    state, _ = jax.lax.scan(body, reset(config, params, key), None, length=config.n_steps)
+    return state
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _rollout(config, params, key):
+    def body(state, _):
+        return step(config, params, state)
+    state0 = reset(config, params, key)
+    state, infos = jax.lax.scan(body, state0, None, length=config.n_steps)
+    return state0, state, infos
+
+
+class Rollout(NamedTuple):
+    initial: SimState
+    final: SimState
+    trajectory: StepInfo      # every field with a leading (T,) step axis
+    metrics: dict
+
+
+def rollout(config: Config, params: Params, key) -> Rollout:
+    """One run with its full trajectory (poses, FSM states, stimuli, thresholds, events
+    per step). params must be a single setting; key a PRNG key (e.g. `run_key(0, 0, 0)`)."""
+    if params.batch_size is not None:
+        raise ValueError(f"rollout takes one setting; got a batch of {params.batch_size}: "
+                         "index it, e.g. params[0]")
+    initial, final, traj = _rollout(config, params, key)
+    m = {k: np.asarray(v).item() for k, v in metrics.run_metrics(config, final).items()}
+    return Rollout(initial, final, traj, m)
+
+
+def run_key(seed: int, setting: int, run: int):
+    """The key of run `run` of setting `setting`: depends on (seed, setting, run) only."""
+    base = jax.random.PRNGKey(seed)
+    return jax.random.fold_in(jax.random.fold_in(base, setting), run)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _evaluate(config, params, keys):
+    def one(p, k):
+        return metrics.run_metrics(config, final_state(config, p, k))
+    return jax.vmap(one)(params, keys)
+
+
+def _batch_sharding(n_devices: int):
+    mesh = jax.sharding.Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def evaluate(config: Config, params: Params, keys, devices: int | None = None) -> dict:
+    """Metrics of a flat batch: params with leading axis B, keys (B,) (or (B, 2) raw).
+
+    The batch is split over `devices` (default: all local devices) along its axis, padded
+    to a multiple of the device count; each run's result depends only on its own params
+    and key. Returns numpy arrays (B,).
+    """
+    b = params.batch_size
+    if b is None:
+        raise ValueError("evaluate needs a batched Params (leading axis B)")
+    keys = jnp.asarray(keys)
+    if keys.shape[0] != b:
+        raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
+    n_dev = devices or jax.local_device_count()
+    pad = (-b) % n_dev
+    if pad:
+        params = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[-1:], pad, 0)]), params)
+        keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], pad, 0)])
+    if n_dev > 1:
+        sharding = _batch_sharding(n_dev)
+        params = jax.device_put(params, sharding)
+        keys = jax.device_put(keys, sharding)
+    out = _evaluate(config, params, keys)
+    return {k: np.asarray(v)[:b] for k, v in out.items()}
+
+
+def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
+             settings=None, first_run: int = 0, labels=None, devices: int | None = None
+             ) -> pd.DataFrame:
+    """Run `runs` episodes of every setting in one compiled, batched call.
+
+    params: one setting or a batch (S,). settings: the global index of each setting (for
+    keys; default 0..S-1), so a setting's runs do not depend on how a sweep is split;
+    runs are numbered first_run .. first_run+runs-1. labels: optional name per setting.
+    Returns one row per (setting, run): setting, label, run, seed, every Params field and
+    every metric (`metrics.metric_names`).
+    """
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
+    if not isinstance(runs, (int, np.integer)) or runs < 1:
+        raise ValueError(f"runs={runs!r} is out of range: allowed an integer >= 1")
+    batched = params if params.batch_size is not None else Params.stack([params])
+    s = batched.batch_size
+    settings = np.arange(s) if settings is None else np.asarray(settings, dtype=np.int64)
+    if settings.shape != (s,):
+        raise ValueError(f"settings has shape {settings.shape}; expected ({s},), one per setting")
+    if labels is not None and len(labels) != s:
+        raise ValueError(f"labels has {len(labels)} entries; expected {s}, one per setting")
+    run_ids = np.arange(first_run, first_run + runs)
+    setting_of = np.repeat(np.arange(s), runs)
+    flat = jax.tree_util.tree_map(lambda a: np.repeat(a, runs, axis=0), batched)
+    keys = jax.vmap(lambda si, ri: run_key(seed, si, ri))(
+        jnp.asarray(np.repeat(settings, runs), jnp.uint32), jnp.asarray(np.tile(run_ids, s), jnp.uint32))
+    out = evaluate(config, flat, keys, devices=devices)
+    table = {"setting": np.repeat(settings, runs)}
+    if labels is not None:
+        table["label"] = np.asarray(labels, dtype=object)[setting_of]
+    table["run"] = np.tile(run_ids, s)
+    table["seed"] = np.full(s * runs, seed)
+    for name in PARAM_NAMES:
+        table[name] = np.asarray(getattr(flat, name))
+    table.update(out)
+    return pd.DataFrame(table)
