@@ -65,7 +65,7 @@ class Config:
     event_height: float = 0.1        # our choice: tall enough to be seen across the arena
     contact_distance: float = 0.95 * 0.025 + 0.035  # centre distance for contact (m)
     # planar physics
-    contact_iterations: int = 6      # Jacobi passes of the pairwise overlap projection
+    contact_iterations: int = 4      # Jacobi passes of the pairwise overlap projection
     # mjx physics
     mjx_substeps: int = 8            # mjx.step calls per 64 ms control step
 

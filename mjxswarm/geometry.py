@@ -16,10 +16,12 @@ def ray_circle_distance(origin, angle, centres, radius):
     centres: (K, 2); radius: scalar or (K,). Returns (..., K) in metres. A ray that
     starts inside a circle hits it at distance 0.
     """
-    d = jnp.stack([jnp.cos(angle), jnp.sin(angle)], axis=-1)[..., None, :]   # (..., 1, 2)
-    rel = centres - origin[..., None, :]                                       # (..., K, 2)
-    along = jnp.sum(rel * d, axis=-1)                                          # (..., K)
-    dist2 = jnp.sum(rel * rel, axis=-1)
+    # Components written out: XLA's CPU backend runs sums over size-2 axes as slow calls.
+    dx, dy = jnp.cos(angle)[..., None], jnp.sin(angle)[..., None]               # (..., 1)
+    rx = centres[:, 0] - origin[..., 0:1]                                      # (..., K)
+    ry = centres[:, 1] - origin[..., 1:2]
+    along = rx * dx + ry * dy
+    dist2 = rx * rx + ry * ry
     r2 = jnp.asarray(radius) ** 2
     disc = r2 - (dist2 - along**2)
     t = along - jnp.sqrt(jnp.maximum(disc, 0.0))

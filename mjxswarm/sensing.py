@@ -44,6 +44,42 @@ def camera_origin(config: Config, pose):
         [jnp.cos(pose[..., 2]), jnp.sin(pose[..., 2])], axis=-1)
 
 
+def _spans(config: Config, pose, centres, radius):
+    """Angular-width projection of circles onto the image row.
+
+    A circle at distance D and bearing phi (from the camera, relative to the heading)
+    subtends the angles phi +- asin(r / D); pixel j's ray, at angle atan(u_j / f), hits it
+    exactly when its angle lies in that interval, i.e. for j in [first, last].
+    centres (K, 2), radius (K,). Returns first, last (K,) int32 pixel indices (first >
+    last when the circle is out of view; the whole row when the camera is inside it),
+    near (K,) distance from the camera to the circle's near side (m), and cos(phi).
+    """
+    w = config.camera_width
+    f = focal_px(config)
+    origin = camera_origin(config, pose)
+    rel = centres - origin
+    dist = jnp.sqrt(jnp.sum(rel**2, axis=-1))
+    bearing = wrap_angle(jnp.arctan2(rel[:, 1], rel[:, 0]) - pose[2])
+    half = jnp.arcsin(jnp.clip(radius / jnp.maximum(dist, 1e-9), 0.0, 1.0))
+    # Clip just outside the view so tan() stays finite; a span wholly beyond the clip
+    # (including circles behind the camera) is out of view.
+    lim = config.camera_fov / 2 + 0.05
+    in_view = jnp.abs(bearing) - half < lim
+    a_left = jnp.clip(bearing + half, -lim, lim)
+    a_right = jnp.clip(bearing - half, -lim, lim)
+    first = jnp.ceil(w / 2 - 0.5 - f * jnp.tan(a_left))
+    last = jnp.floor(w / 2 - 0.5 - f * jnp.tan(a_right))
+    inside = dist < radius
+    first = jnp.where(inside, 0, jnp.where(in_view, jnp.maximum(first, 0), w)).astype(jnp.int32)
+    last = jnp.where(inside, w - 1, jnp.where(in_view, jnp.minimum(last, w - 1), -1)).astype(jnp.int32)
+    near = jnp.maximum(dist - radius, 0.0)
+    return first, last, near, jnp.cos(bearing)
+
+
+# Largest packed key: "no object on this pixel".
+_NO_HIT = np.int32(2**31 - 1)
+
+
 def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     """Labels of the analysed camera row for one observing robot.
 
@@ -51,81 +87,109 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     centres (entries within one body radius of the observer are the observer itself and
     are ignored); events_xy: (M, 2); events_colour: (M,) 0 red, 1 green, 2 blue.
     Returns (W,) int32: colour per pixel, -1 where none; pixel 0 at the image's left.
+
+    Angular-width projection: a circle at distance D subtends the half-angle asin(r / D),
+    and a pixel's unit ray u falls inside that angle exactly when u . c >= sqrt(D^2 - r^2)
+    (c the circle's centre from the camera): one dot product per pixel and object, no
+    trigonometry in the (W, K) loop. Per pixel the nearest covering object wins
+    (occlusion by the distance D - r to its near side); depth and label are packed into
+    one integer so a single min gives both. An object counts only where the row's
+    climbing ray still passes below its top.
     """
     pose = jnp.asarray(pose, jnp.float32)
     robots_xy = jnp.asarray(robots_xy, jnp.float32)
     events_xy = jnp.asarray(events_xy, jnp.float32)
+    m, r = events_xy.shape[0], robots_xy.shape[0]
+    centres = jnp.concatenate([events_xy, robots_xy], axis=0)                   # (K, 2)
+    radius = np.concatenate([np.full(m, config.event_radius),
+                             np.full(r, config.robot_radius)]).astype(np.float32)
+    top = np.concatenate([np.full(m, config.event_height),
+                          np.full(r, config.robot_height)]).astype(np.float32)
+    label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
+                             jnp.zeros(r, jnp.int32)])                           # 0 = grey robot
+    # Into the camera frame (x forward, y left). Written out rather than as sums over
+    # size-2 axes or a 2x2 matmul, which XLA's CPU backend runs as slow library calls.
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
     origin = camera_origin(config, pose)
-    angles = pose[2] + jnp.asarray(pixel_angles(config))                      # (W,)
-    climb = jnp.asarray(_row_climb(config))[:, None]                            # (W, 1)
+    dx, dy = centres[:, 0] - origin[0], centres[:, 1] - origin[1]
+    fwd, left = dx * c + dy * s, dy * c - dx * s                                  # (K,)
+    dist2 = fwd * fwd + left * left
+    dist = jnp.sqrt(dist2)
+    inside = dist2 < radius**2
+    reach = jnp.where(inside, -1.0, jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0)))
+    near = jnp.maximum(dist - radius, 0.0)                                       # (K,) m
+    # Ray height at the object: camera_z + near * climb, climb = (v / f) cos(bearing).
+    climb = _row_climb(config).max() * fwd / jnp.maximum(dist, 1e-9)
+    seen = config.camera_z + near * climb <= top
+    own = (robots_xy[:, 0] - pose[0]) ** 2 + (robots_xy[:, 1] - pose[1]) ** 2
+    is_self = jnp.concatenate([jnp.zeros(m, bool), own < config.robot_radius**2])
+    # Pack (depth in 1/65536 m, label) so a single min picks the nearest and its colour.
+    key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label      # (K,)
+    key = jnp.where(seen & ~is_self, key, _NO_HIT)
+    # Sorting the objects by key changes no result (a min follows) but makes XLA
+    # materialise these per-object values; fused into the pixel loop instead, they are
+    # recomputed for each of the W pixels (measured 4x slower on CPU).
+    key, fwd, left, reach = jax.lax.sort((key, fwd, left, reach), num_keys=1)
+    angles = pixel_angles(config)
+    ray_x, ray_y = np.cos(angles), np.sin(angles)                               # (W,)
+    # (K, W) with pixels innermost, so the min over objects vectorises along the row.
+    along = fwd[:, None] * ray_x + left[:, None] * ray_y                        # (K, W)
+    nearest = jnp.min(jnp.where(along >= reach[:, None], key[:, None], _NO_HIT), axis=0)
+    return jnp.where(nearest < _NO_HIT, nearest % 4 - 1, -1).astype(jnp.int32)
 
-    def depth(centres, radius, height):
-        t = ray_circle_distance(origin, angles, centres, radius)                # (W, K)
-        z = config.camera_z + t * climb
-        return jnp.where((z <= height) & (z >= 0.0), t, jnp.inf)
 
-    event_t = depth(events_xy, config.event_radius, config.event_height)       # (W, M)
-    robot_t = depth(robots_xy, config.robot_radius, config.robot_height)       # (W, R)
-    is_self = jnp.sum((robots_xy - pose[:2]) ** 2, axis=-1) < config.robot_radius ** 2
-    robot_t = jnp.where(is_self[None, :], jnp.inf, robot_t)
-    nearest_event = jnp.argmin(event_t, axis=1)                                 # (W,)
-    event_depth = jnp.min(event_t, axis=1)
-    robot_depth = jnp.min(robot_t, axis=1, initial=jnp.inf)
-    seen = jnp.isfinite(event_depth) & (event_depth <= robot_depth)
-    colour = jnp.asarray(events_colour, jnp.int32)[nearest_event]
-    return jnp.where(seen, colour, -1).astype(jnp.int32)
+def _prefix_max(x):
+    """Inclusive prefix max along the last axis by doubling (log2(W) fused steps)."""
+    w = x.shape[-1]
+    k = 1
+    while k < w:
+        shifted = jnp.concatenate([jnp.full(x.shape[:-1] + (k,), -1, x.dtype), x[..., :-k]], axis=-1)
+        x = jnp.maximum(x, shifted)
+        k *= 2
+    return x
 
 
 def stimuli(row, n_colours: int = 3):
     """Per colour, the largest run of consecutive pixels and its centre pixel.
 
-    row: (W,) labels (-1 none). Returns (size (C,) float32 px, centre (C,) float32 pixel
-    index; the image centre (W-1)/2 where the colour is absent). Ties: leftmost run.
-    Uses a prefix max (no sequential loop over pixels): run length at pixel j is j minus
-    the index of the last pixel before it that is not of the colour.
+    row: (..., W) labels (-1 none). Returns (size (..., C) float32 px, centre (..., C)
+    float32 pixel index; the image centre (W-1)/2 where the colour is absent). Ties: the
+    leftmost run. Parallel prefix, no loop over pixels: a run starts where the label
+    changes, a prefix max carries each run's start along it, and the run length at
+    pixel j is j - start + 1.
     """
-    row = jnp.asarray(row)
+    row = jnp.asarray(row, jnp.int32)
     w = row.shape[-1]
-    idx = jnp.arange(w)
-    mask = row[..., None, :] == jnp.arange(n_colours)[:, None]                 # (..., C, W)
-    last_gap = jax.lax.cummax(jnp.where(mask, -1, idx), axis=mask.ndim - 1)
-    run = jnp.where(mask, idx - last_gap, 0)
-    size = jnp.max(run, axis=-1)
-    end = jnp.argmax(run, axis=-1)
+    idx = jnp.arange(w, dtype=jnp.int32)
+    previous = jnp.concatenate([jnp.full(row.shape[:-1] + (1,), -2, jnp.int32), row[..., :-1]], axis=-1)
+    start = _prefix_max(jnp.where(row != previous, idx, 0))
+    run = idx - start + 1                                                       # (..., W)
+    # Pack (run, leftmost end) so one max per colour gives the largest run and its end.
+    packed = run * 128 + (127 - idx)
+    mask = row[..., None, :] == jnp.arange(n_colours, dtype=jnp.int32)[:, None]  # (..., C, W)
+    best = jnp.max(jnp.where(mask, packed[..., None, :], 0), axis=-1)
+    size = best // 128
+    end = 127 - best % 128
     centre = jnp.where(size > 0, end - (size - 1) / 2.0, (w - 1) / 2.0)
     return size.astype(jnp.float32), centre.astype(jnp.float32)
 
 
 def interval_stimuli(config: Config, pose, events_xy, events_colour):
-    """Cheaper camera: per colour, the angular width (in pixels, clipped to the field of
-    view) of the nearest event of that colour that overlaps the view; no occlusion.
+    """Cheaper camera: per colour, the pixel span (clipped to the field of view) of the
+    nearest event of that colour in view; no occlusion by robots or other events.
     Same outputs as `stimuli(camera_row(...))`."""
-    f = focal_px(config)
     w = config.camera_width
-    half = config.camera_fov / 2
-    origin = camera_origin(config, pose)
-    rel = events_xy - origin                                                    # (M, 2)
-    dist = jnp.sqrt(jnp.sum(rel**2, axis=-1))
-    bearing = wrap_angle(jnp.arctan2(rel[:, 1], rel[:, 0]) - pose[2])
-    halfwidth = jnp.arcsin(jnp.clip(config.event_radius / jnp.maximum(dist, 1e-9), 0.0, 1.0))
-    # Clip to just outside the view so tan() stays finite, then map to image coordinates.
-    a_left = jnp.clip(bearing + halfwidth, -half - 0.01, half + 0.01)
-    a_right = jnp.clip(bearing - halfwidth, -half - 0.01, half + 0.01)
-    p_left = jnp.clip(w / 2 - f * jnp.tan(a_left), 0.0, w)       # continuous, 0 = left edge
-    p_right = jnp.clip(w / 2 - f * jnp.tan(a_right), 0.0, w)
-    first = jnp.ceil(p_left - 0.5)                               # first pixel centre inside
-    last = jnp.ceil(p_right - 0.5) - 1                           # last pixel centre inside
-    count = jnp.maximum(last - first + 1, 0.0)
-    count = jnp.where(dist < config.event_radius, w, count)       # camera inside the event
-    first = jnp.where(dist < config.event_radius, 0.0, first)
+    radius = jnp.full(events_xy.shape[0], config.event_radius, jnp.float32)
+    first, last, near, _ = _spans(config, pose, events_xy, radius)
+    count = jnp.maximum(last - first + 1, 0)
     colours = jnp.arange(config.n_colours)[:, None]
     candidate = (jnp.asarray(events_colour)[None, :] == colours) & (count[None, :] > 0)
-    key = jnp.where(candidate, dist[None, :], jnp.inf)                         # (C, M)
+    key = jnp.where(candidate, near[None, :], jnp.inf)                         # (C, M)
     pick = jnp.argmin(key, axis=1)
     found = jnp.isfinite(jnp.min(key, axis=1))
-    size = jnp.where(found, count[pick], 0.0)
+    size = jnp.where(found, count[pick], 0).astype(jnp.float32)
     centre = jnp.where(found, first[pick] + (size - 1) / 2.0, (w - 1) / 2.0)
-    return size.astype(jnp.float32), centre.astype(jnp.float32)
+    return size, centre.astype(jnp.float32)
 
 
 def all_stimuli(config: Config, poses, events_xy, events_colour):
@@ -150,5 +214,24 @@ def ir_readings(config: Config, poses):
     to_robots = jnp.where(own, jnp.inf, to_robots)
     to_wall = ray_wall_distance(origin, angle, config.arena_size / 2)
     dist = jnp.minimum(jnp.min(to_robots, axis=-1), to_wall)
-    return jnp.interp(dist, jnp.asarray(IR_LUT_DISTANCE, jnp.float32),
-                      jnp.asarray(IR_LUT_VALUE, jnp.float32))
+    return lut_reading(dist)
+
+
+def _lut_hinges():
+    d = np.asarray(IR_LUT_DISTANCE, np.float64)
+    v = np.asarray(IR_LUT_VALUE, np.float64)
+    slope = np.diff(v) / np.diff(d)
+    change = np.diff(np.concatenate([slope, [0.0]]))   # slope changes at knots 1..n-1
+    return d.astype(np.float32), v.astype(np.float32), slope.astype(np.float32), change.astype(np.float32)
+
+
+_LUT_D, _LUT_V, _LUT_SLOPE, _LUT_CHANGE = _lut_hinges()
+
+
+def lut_reading(dist):
+    """Webots look-up table by linear interpolation, clamped at both ends, written as a
+    sum of hinges (fuses into a few multiply-adds; no search). dist in m."""
+    d = jnp.maximum(dist, 0.0)[..., None]
+    value = _LUT_V[0] + _LUT_SLOPE[0] * d[..., 0]
+    value = value + jnp.sum(_LUT_CHANGE * jnp.maximum(d - _LUT_D[1:], 0.0), axis=-1)
+    return value

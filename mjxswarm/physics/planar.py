@@ -7,7 +7,9 @@ Events are not solid.
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..config import Config
 from ..controller import twist
@@ -22,17 +24,21 @@ def resolve_contacts(config: Config, xy):
     r = config.robot_radius
     n = xy.shape[0]
     limit = config.arena_size / 2 - r
-    # Fixed direction for coincident centres, antisymmetric so the pair separates.
-    idx = jnp.arange(n)
-    fallback = jnp.sign(idx[:, None] - idx[None, :]).astype(xy.dtype)[..., None] * jnp.array([1.0, 0.0])
+    off_diagonal = ~np.eye(n, dtype=bool)
+    # Coincident centres get a fixed, antisymmetric direction so the pair separates.
+    order = np.sign(np.arange(n)[:, None] - np.arange(n)[None, :]).astype(np.float32)
+    x, y = xy[:, 0], xy[:, 1]
     for _ in range(config.contact_iterations):  # static count of passes, not a loop over robots
-        diff = xy[:, None, :] - xy[None, :, :]                                  # (R, R, 2)
-        dist = jnp.sqrt(jnp.sum(diff**2, axis=-1))
-        normal = jnp.where(dist[..., None] > 1e-9, diff / jnp.maximum(dist, 1e-9)[..., None], fallback)
-        overlap = jnp.where(jnp.eye(n, dtype=bool), 0.0, jnp.maximum(2 * r - dist, 0.0))
-        xy = xy + jnp.sum(0.5 * overlap[..., None] * normal, axis=1)
-        xy = jnp.clip(xy, -limit, limit)
-    return xy
+        dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]              # (R, R)
+        d2 = dx * dx + dy * dy
+        coincident = d2 < 1e-18
+        dx = jnp.where(coincident, order * 1e-9, dx)
+        d2 = jnp.where(coincident, 1e-18, d2)
+        # Each robot of an overlapping pair moves half the overlap along the centre line.
+        push = jnp.where(off_diagonal, 0.5 * jnp.maximum(2 * r * jax.lax.rsqrt(d2) - 1.0, 0.0), 0.0)
+        x = jnp.clip(x + jnp.sum(push * dx, axis=1), -limit, limit)
+        y = jnp.clip(y + jnp.sum(push * dy, axis=1), -limit, limit)
+    return jnp.stack([x, y], axis=-1)
 
 
 def step(config: Config, pose, wheels):

@@ -1,0 +1,221 @@
+"""Pictures of an arena: a robot's camera and a top view by MuJoCo's renderer, and
+episode animations drawn from a rollout's trajectory.
+
+`camera_image` and `top_view` render the MJCF of `models/` (the same one the MJX backend
+simulates) with `mujoco.Renderer` offscreen, for a `SimState` of either backend: robot
+poses go into qpos, events into the mocap bodies and their materials. Headless use needs
+an OpenGL backend chosen before mujoco is imported: `MUJOCO_GL=egl` (GPU) or
+`MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa` (software; Debian: `apt-get install
+libosmesa6`). `episode_video` needs no OpenGL: it draws 2-D frames with Pillow.
+
+Materials (models/arena.xml): events have emission 1 and no specular, so their pixels
+read 255 in their own channel and 0 in the others; floor, walls and robots stay under
+250 in every channel. A pixel is colour c when channel c >= 250 (`pixel_labels`), the
+rule of the reference controller. No multisampling: a pixel is its centre's sample.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config
+
+COLOUR_THRESHOLD = 250  # a channel >= this labels the pixel with that colour
+_EVENT_MATERIALS = ("event_red", "event_green", "event_blue")
+
+
+class _Scene:
+    """A render-only MjModel/MjData of one Config and its renderers (by image size).
+    The model is private to this object: setting event materials never touches the
+    physics backend's cached model."""
+
+    def __init__(self, config: Config):
+        import mujoco
+        from .physics.mjx import mjcf
+        self.mujoco = mujoco
+        self.model = mujoco.MjModel.from_xml_string(mjcf(config, events=True))
+        self.data = mujoco.MjData(self.model)
+        name = lambda t, n: mujoco.mj_name2id(self.model, t, n)  # noqa: E731
+        self.event_geoms = np.array([name(mujoco.mjtObj.mjOBJ_GEOM, f"event{j}")
+                                     for j in range(config.n_events)], dtype=np.int64)
+        self.materials = np.array([name(mujoco.mjtObj.mjOBJ_MATERIAL, m) for m in _EVENT_MATERIALS])
+        self.renderers: dict = {}
+
+    def renderer(self, height: int, width: int):
+        key = (height, width)
+        if key not in self.renderers:
+            self.renderers[key] = self.mujoco.Renderer(self.model, height=height, width=width)
+        return self.renderers[key]
+
+    def set_state(self, config: Config, state) -> None:
+        pose = np.asarray(state.pose, dtype=np.float64)
+        ev_xy = np.asarray(state.events_xy, dtype=np.float64)
+        ev_colour = np.asarray(state.events_colour)
+        if pose.shape != (config.n_robots, 3):
+            raise ValueError(f"state.pose has shape {pose.shape}: allowed ({config.n_robots}, 3) "
+                             "(one arena; index a batch first)")
+        if ev_xy.shape != (config.n_events, 2) or ev_colour.shape != (config.n_events,):
+            raise ValueError(f"state.events_xy/events_colour have shapes {ev_xy.shape}/"
+                             f"{ev_colour.shape}: allowed ({config.n_events}, 2)/({config.n_events},)")
+        if ev_colour.min(initial=0) < 0 or ev_colour.max(initial=0) >= config.n_colours:
+            raise ValueError(f"state.events_colour={ev_colour.tolist()} is out of range: "
+                             f"allowed 0 .. {config.n_colours - 1}")
+        self.data.qpos[:] = pose.reshape(-1)
+        self.data.qvel[:] = 0.0
+        self.data.mocap_pos[:, :2] = ev_xy
+        self.data.mocap_pos[:, 2] = 0.0
+        self.model.geom_matid[self.event_geoms] = self.materials[ev_colour]
+        self.mujoco.mj_forward(self.model, self.data)
+
+    def render(self, height: int, width: int, camera: str) -> np.ndarray:
+        r = self.renderer(height, width)
+        r.update_scene(self.data, camera=camera)
+        return np.array(r.render(), dtype=np.uint8)
+
+
+@functools.lru_cache(maxsize=8)
+def _scene(config: Config) -> _Scene:
+    return _Scene(config)
+
+
+def camera_image(config: Config, state, robot: int) -> np.ndarray:
+    """What robot `robot`'s camera sees: uint8 (camera_height, camera_width, 3) = (39, 52, 3),
+    row 0 at the top, column 0 at the image's left (the robot's left).
+
+    state: a SimState of one arena (either backend): pose (R, 3), events_xy (M, 2),
+    events_colour (M,). The robot's own body is not drawn (the camera sits inside it,
+    and back-face culling hides its inside)."""
+    if not isinstance(robot, (int, np.integer)) or not 0 <= robot < config.n_robots:
+        raise ValueError(f"robot={robot!r} is out of range: allowed 0 .. {config.n_robots - 1}")
+    scene = _scene(config)
+    scene.set_state(config, state)
+    return scene.render(config.camera_height, config.camera_width, f"cam{int(robot)}")
+
+
+def top_view(config: Config, state, size: int = 480) -> np.ndarray:
+    """The arena from above, uint8 (size, size, 3), +x to the right, +y up."""
+    if not isinstance(size, (int, np.integer)) or not 16 <= size <= 1024:
+        raise ValueError(f"size={size!r} is out of range: allowed an integer in [16, 1024]")
+    scene = _scene(config)
+    scene.set_state(config, state)
+    return scene.render(int(size), int(size), "top")
+
+
+def pixel_labels(image: np.ndarray) -> np.ndarray:
+    """(..., W) colour label per pixel from RGB (..., W, 3): the channel >= 250 (0 red,
+    1 green, 2 blue), -1 where none is (the first such channel, should several be)."""
+    hot = np.asarray(image) >= COLOUR_THRESHOLD
+    return np.where(hot.any(axis=-1), np.argmax(hot, axis=-1), -1).astype(np.int32)
+
+
+def camera_labels(config: Config, state, robot: int) -> np.ndarray:
+    """(W,) labels of the analysed row (`config.camera_row`) of the rendered image:
+    the rendered counterpart of `sensing.camera_row`."""
+    return pixel_labels(camera_image(config, state, robot)[config.camera_row])
+
+
+# ---- episode animations (Pillow, no OpenGL) -------------------------------------------
+
+_EVENT_RGB = ((220, 30, 30), (30, 170, 40), (40, 70, 230))
+_FSM_RGB = ((150, 150, 150), (245, 150, 20), (150, 60, 200))   # S1 search, S2 go, S3 process
+_FSM_NAMES = ("S1 search", "S2 go to task", "S3 process")
+
+
+def _frames(config: Config, traj, size: int, every: int, fov_length: float):
+    from PIL import Image, ImageDraw
+    pose = np.asarray(traj.pose)
+    fsm = np.asarray(traj.fsm)
+    chosen = np.asarray(traj.chosen)
+    ev_xy = np.asarray(traj.events_xy)
+    ev_colour = np.asarray(traj.events_colour)
+    done = np.cumsum(np.asarray(traj.completed))
+    legend = 16
+    scale = size / config.arena_size
+    half = config.arena_size / 2
+
+    def px(x, y):  # arena metres -> image pixels (y up)
+        return (x + half) * scale, (half - y) * scale + legend
+
+    r_rob, r_ev = config.robot_radius * scale, config.event_radius * scale
+    fov = config.camera_fov / 2
+    for t in range(0, pose.shape[0], every):
+        img = Image.new("RGB", (size, size + legend), (245, 245, 240))
+        d = ImageDraw.Draw(img)
+        d.rectangle([0, legend, size - 1, size + legend - 1], outline=(60, 60, 60), width=2)
+        for (x, y), c in zip(ev_xy[t], ev_colour[t]):
+            cx, cy = px(x, y)
+            d.ellipse([cx - r_ev, cy - r_ev, cx + r_ev, cy + r_ev], fill=_EVENT_RGB[int(c)])
+        for i, (x, y, h) in enumerate(pose[t]):
+            cx, cy = px(x, y)
+            s = int(fsm[t, i])
+            # field of view: a wedge whose edges are the camera's outer rays
+            for a in (h + fov, h - fov):
+                d.line([cx, cy, cx + fov_length * scale * math.cos(a),
+                        cy - fov_length * scale * math.sin(a)], fill=(190, 190, 210), width=1)
+            ring = _EVENT_RGB[int(chosen[t, i])] if chosen[t, i] >= 0 else (40, 40, 40)
+            d.ellipse([cx - r_rob, cy - r_rob, cx + r_rob, cy + r_rob], fill=_FSM_RGB[s],
+                      outline=ring, width=2)
+            d.line([cx, cy, cx + r_rob * math.cos(h), cy - r_rob * math.sin(h)], fill=(0, 0, 0), width=2)
+        d.text((3, 2), f"t {(t + 1) * config.dt:6.1f} s  tasks {int(done[t])}", fill=(0, 0, 0))
+        x0 = size * 0.42
+        for k, name in enumerate(_FSM_NAMES):
+            x = x0 + k * size * 0.195
+            d.rectangle([x, 4, x + 8, 12], fill=_FSM_RGB[k])
+            d.text((x + 11, 2), name, fill=(0, 0, 0))
+        yield img
+
+
+def episode_video(config: Config, trajectory, path, *, size: int = 400, every: int | None = None,
+                  fps: float = 15.0, fov_length: float = 0.25) -> Path:
+    """Write an animation of a whole run seen from above; returns the path.
+
+    trajectory: a `Rollout` (from `mjxswarm.rollout`) or its `.trajectory` StepInfo
+    (fields with a leading (T,) step axis). Robots are discs coloured by FSM state
+    (grey S1, orange S2, purple S3) with a ring in the colour of the chosen task, a black
+    heading tick and the camera's field of view (two rays `fov_length` m long); events
+    are discs in their colours. `every`: draw every k-th step (default: about 300 frames).
+    path ending .gif: Pillow; .mp4: ffmpeg on PATH (H.264).
+    """
+    traj = getattr(trajectory, "trajectory", trajectory)
+    n = np.shape(traj.pose)[0] if np.ndim(traj.pose) == 3 else 0
+    if n < 1 or np.shape(traj.pose)[1:] != (config.n_robots, 3):
+        raise ValueError(f"trajectory.pose has shape {np.shape(traj.pose)}: allowed "
+                         f"(T, {config.n_robots}, 3) with T >= 1 (one run)")
+    every = max(1, n // 300) if every is None else every
+    if not isinstance(every, (int, np.integer)) or every < 1:
+        raise ValueError(f"every={every!r} is out of range: allowed an integer >= 1")
+    if not (isinstance(size, (int, np.integer)) and 64 <= size <= 2048):
+        raise ValueError(f"size={size!r} is out of range: allowed an integer in [64, 2048]")
+    if not (isinstance(fps, (int, float)) and 0 < fps <= 100):
+        raise ValueError(f"fps={fps!r} is out of range: allowed (0, 100]")
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ValueError(f"path={str(path)!r} has suffix {suffix!r}: allowed .gif or .mp4")
+    frames = _frames(config, traj, int(size), int(every), fov_length)
+    if suffix == ".gif":
+        first = next(frames)
+        first.save(path, save_all=True, append_images=list(frames), duration=int(1000 / fps), loop=0)
+        return path
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        raise ValueError(f"path={str(path)!r}: .mp4 needs ffmpeg on PATH (not found); allowed "
+                         ".gif without it")
+    h = int(size) + 16
+    h_even, w_even = h + h % 2, int(size) + int(size) % 2     # H.264 wants even sizes
+    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+           "-s", f"{w_even}x{h_even}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)]
+    with subprocess.Popen(cmd, stdin=subprocess.PIPE) as proc:
+        for img in frames:
+            canvas = np.full((h_even, w_even, 3), 255, np.uint8)
+            canvas[:h, : int(size)] = np.asarray(img)
+            proc.stdin.write(canvas.tobytes())
+        proc.stdin.close()
+        if proc.wait() != 0:
+            raise RuntimeError(f"ffmpeg failed writing {path}")
+    return path
