@@ -121,6 +121,10 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     # Ray height at the object: camera_z + near * climb, climb = (v / f) cos(bearing).
     climb = _row_climb(config).max() * fwd / jnp.maximum(dist, 1e-9)
     seen = config.camera_z + near * climb <= top
+    # A camera inside an event sees nothing of it, as in MuJoCo's (and Webots') renderers,
+    # which cull a closed cylinder's inside faces; not a full row of its colour (checked
+    # against mujoco.Renderer in tests/test_render.py).
+    seen = seen & ~(inside & (np.arange(m + r) < m))
     own = (robots_xy[:, 0] - pose[0]) ** 2 + (robots_xy[:, 1] - pose[1]) ** 2
     is_self = jnp.concatenate([jnp.zeros(m, bool), own < config.robot_radius**2])
     # Pack (depth in 1/65536 m, label) so a single min picks the nearest and its colour.
