@@ -1,0 +1,287 @@
+"""Loading and checking TOML spec files (sweeps, PSO tuning) with errors a user can act on.
+
+Every problem is a `SpecError` (a ValueError) whose message names the file, the line
+(found from the text) when there is one, the key, the value and what is allowed:
+
+    sweeps/my.toml:12: settings[2].theta = -1: out of range: allowed >= 0.0, finite (...)
+
+`Spec` wraps one parsed file; its checkers take a key path (a tuple of table keys and
+array indices, e.g. ("settings", 2, "theta")) and raise a located SpecError.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+__all__ = ["SpecError", "Spec", "load", "loads", "key_name", "MISSING"]
+
+MISSING = object()
+Key = tuple  # of str (table keys) and int (array indices)
+
+
+def key_name(keys: Key) -> str:
+    """("settings", 2, "theta") -> "settings[2].theta"."""
+    out = ""
+    for k in keys:
+        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+    return out or "(top level)"
+
+
+class SpecError(ValueError):
+    """A bad spec file: message with file, line and key when known."""
+
+    def __init__(self, message: str, *, file=None, line: int | None = None, key: Key = ()):
+        self.file = None if file is None else str(file)
+        self.line = line
+        self.key = tuple(key)
+        self.reason = message
+        where = self.file or "<spec>"
+        if line is not None:
+            where += f":{line}"
+        sep = " " if message.startswith("=") else ": "
+        super().__init__(f"{where}: {key_name(self.key) + sep if self.key else ''}{message}")
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, str):
+        return repr(value)
+    return repr(value) if not isinstance(value, (dict, list)) else type(value).__name__
+
+
+# ---- line index ---------------------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+_KEY = re.compile(r"""^\s*((?:[A-Za-z0-9_-]+|"[^"]*"|'[^']*')(?:\s*\.\s*(?:[A-Za-z0-9_-]+|"[^"]*"|'[^']*'))*)\s*=""")
+_INLINE_KEY = re.compile(r"([A-Za-z0-9_-]+)\s*=")
+
+
+def _split_dotted(s: str) -> tuple:
+    parts = re.findall(r"""[A-Za-z0-9_-]+|"[^"]*"|'[^']*'""", s)
+    return tuple(p.strip("\"'") for p in parts)
+
+
+def _line_index(text: str) -> dict:
+    """Key path -> 1-based line of its first appearance. Handles [tables], [[arrays of
+    tables]], dotted keys, one-line inline tables, and multi-line arrays of one-line inline
+    tables (each `{...}` an element). Good enough for locating errors, not a TOML parser."""
+    index: dict = {}
+    counts: dict = {}       # array-of-tables dotted name -> elements so far
+    current: tuple = ()
+    array: tuple | None = None   # path of an open multi-line array
+    element = -1
+    depth = 0
+
+    def put(path, line):
+        index.setdefault(path, line)
+
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = re.sub(r"#.*$", "", raw) if '"' not in raw and "'" not in raw else raw
+        if array is not None:
+            for ch_i, ch in enumerate(line):
+                if ch == "{":
+                    if depth == 0:
+                        element += 1
+                        put(array + (element,), n)
+                    depth += 1
+                elif ch == "}":
+                    depth -= 1
+                elif ch == "]" and depth == 0:
+                    array = None
+                    break
+            if array is not None or depth:
+                for k in _INLINE_KEY.findall(line):
+                    if element >= 0:
+                        put(array + (element, k), n)
+            continue
+        m = _HEADER.match(line)
+        if m and not _KEY.match(line):
+            name = _split_dotted(m.group(2))
+            resolved: tuple = ()
+            for i, part in enumerate(name):
+                resolved += (part,)
+                dotted = ".".join(name[: i + 1])
+                if dotted in counts and (i < len(name) - 1 or m.group(1) == "["):
+                    resolved += (counts[dotted] - 1,)
+            if m.group(1) == "[[":
+                dotted = ".".join(name)
+                counts[dotted] = counts.get(dotted, 0) + 1
+                put(resolved, n)
+                resolved += (counts[dotted] - 1,)
+            current = resolved
+            put(current, n)
+            continue
+        m = _KEY.match(line)
+        if not m:
+            continue
+        path = current + _split_dotted(m.group(1))
+        put(path, n)
+        rest = line[m.end():].strip()
+        if rest.startswith("{"):
+            for k in _INLINE_KEY.findall(rest):
+                put(path + (k,), n)
+        elif rest.startswith("["):
+            # a one-line array (of values or inline tables), or the start of a multi-line one
+            d, el, closed = 0, -1, False
+            for ch in rest[1:]:
+                if ch == "{":
+                    if d == 0:
+                        el += 1
+                        put(path + (el,), n)
+                    d += 1
+                elif ch == "}":
+                    d -= 1
+                elif ch == "]" and d == 0:
+                    closed = True
+                    break
+            if not closed:
+                array, element, depth = path, el, d
+    return index
+
+
+# ---- Spec ---------------------------------------------------------------------------
+
+class Spec:
+    """A parsed TOML file: `data` (dict), `text`, `path`; checkers raise located errors."""
+
+    def __init__(self, data: dict, text: str, path=None):
+        self.data = data
+        self.text = text
+        self.path = None if path is None else Path(path)
+        self._index = _line_index(text)
+
+    # locating
+    def line_of(self, keys: Key) -> int | None:
+        """Line of the key path, or of its nearest enclosing key/table that has one."""
+        keys = tuple(keys)
+        while keys:
+            if keys in self._index:
+                return self._index[keys]
+            keys = keys[:-1]
+        return None
+
+    def error(self, keys: Key, message: str) -> SpecError:
+        return SpecError(message, file=self.path, line=self.line_of(keys), key=keys)
+
+    def lookup(self, keys: Key, default=MISSING):
+        node: Any = self.data
+        for k in keys:
+            try:
+                node = node[k]
+            except (KeyError, IndexError, TypeError):
+                if default is MISSING:
+                    raise self.error(keys, "is required") from None
+                return default
+        return node
+
+    # checkers
+    def check_keys(self, keys: Key, allowed: Iterable[str], required: Iterable[str] = ()
+                   ) -> dict:
+        """The table at `keys`, checked: a table, no unknown keys, required keys present."""
+        table = self.lookup(keys) if keys else self.data
+        if not isinstance(table, dict):
+            raise self.error(keys, f"must be a table, got {_fmt(table)}")
+        allowed = list(allowed)
+        for k in table:
+            if k not in allowed:
+                raise self.error(tuple(keys) + (k,), f"unknown key {k!r}; valid keys here: "
+                                 f"{', '.join(allowed)}")
+        for k in required:
+            if k not in table:
+                raise self.error(tuple(keys), f"missing required key {k!r}; valid keys here: "
+                                 f"{', '.join(allowed)}")
+        return table
+
+    def value(self, keys: Key, kind: str, *, default=MISSING, lo=None, hi=None,
+              lo_open: bool = False, choices: Sequence | None = None, allow_inf: bool = False):
+        """The value at `keys`, checked. kind: "int", "float" (ints accepted, returned as
+        float), "number" (int or float, kept), "str", "bool", "table", "list". Bounds are
+        inclusive unless lo_open."""
+        v = self.lookup(keys, default)
+        if v is default and default is not MISSING:
+            return v
+        ok = {
+            "int": lambda x: isinstance(x, int) and not isinstance(x, bool),
+            "float": lambda x: isinstance(x, (int, float)) and not isinstance(x, bool),
+            "number": lambda x: isinstance(x, (int, float)) and not isinstance(x, bool),
+            "str": lambda x: isinstance(x, str),
+            "bool": lambda x: isinstance(x, bool),
+            "table": lambda x: isinstance(x, dict),
+            "list": lambda x: isinstance(x, list),
+        }
+        if kind not in ok:
+            raise ValueError(f"kind={kind!r}: allowed {sorted(ok)}")
+        if not ok[kind](v):
+            want = {"int": "an integer", "float": "a number", "number": "a number",
+                    "str": "a string", "bool": "true or false", "table": "a table",
+                    "list": "an array"}[kind]
+            raise self.error(keys, f"= {_fmt(v)} has the wrong type: expected {want}")
+        if kind in ("float", "number", "int"):
+            if isinstance(v, float) and math.isnan(v):
+                raise self.error(keys, "= nan is not allowed")
+            if isinstance(v, float) and math.isinf(v) and not allow_inf:
+                raise self.error(keys, f"= {_fmt(v)} is not allowed: must be finite")
+            bad = (lo is not None and (v <= lo if lo_open else v < lo)) or \
+                  (hi is not None and v > hi)
+            if bad:
+                rng = []
+                if lo is not None:
+                    rng.append(f"{'>' if lo_open else '>='} {lo}")
+                if hi is not None:
+                    rng.append(f"<= {hi}")
+                raise self.error(keys, f"= {_fmt(v)} is out of range: allowed {' and '.join(rng)}")
+            if kind == "float":
+                v = float(v)
+        if choices is not None and v not in choices:
+            raise self.error(keys, f"= {_fmt(v)} is not allowed: choose one of "
+                             f"{', '.join(map(str, choices))}")
+        return v
+
+    @contextlib.contextmanager
+    def converting(self, keys: Key, fields: Iterable[str] | None = None):
+        """Turn a ValueError raised inside (e.g. by Params(...) or Config(...)) into a
+        SpecError at `keys`; when the message starts with a field name (``name=...`` or
+        ``unknown ... ['name']``), point at that field's line under `keys`."""
+        try:
+            yield
+        except SpecError:
+            raise
+        except (ValueError, TypeError) as e:
+            msg = str(e)
+            where = tuple(keys)
+            m = re.match(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*[=:( ]", msg)
+            if m and (fields is None or m.group(1) in fields):
+                table = self.lookup(where, None)
+                if isinstance(table, dict) and m.group(1) in table:
+                    where = where + (m.group(1),)
+            raise SpecError(msg, file=self.path, line=self.line_of(where), key=where) from None
+
+
+def loads(text: str, path=None) -> Spec:
+    """Parse TOML text; syntax errors become SpecErrors with the line."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        line = getattr(e, "lineno", None)
+        m = re.search(r"at line (\d+)", str(e))
+        if line is None and m:
+            line = int(m.group(1))
+        raise SpecError(f"not valid TOML: {getattr(e, 'msg', e)}", file=path, line=line) from None
+    return Spec(data, text, path)
+
+
+def load(path) -> Spec:
+    """Read and parse a TOML file; a missing or unreadable file is a SpecError."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SpecError("file not found", file=path) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SpecError(f"cannot read: {e}", file=path) from None
+    return loads(text, path)
