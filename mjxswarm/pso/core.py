@@ -133,7 +133,12 @@ def check_bounds(lower, upper) -> tuple[np.ndarray, np.ndarray]:
     for i in range(lo.size):
         _check(np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] <= hi[i],
                f"bounds[{i}]", (float(lo[i]), float(hi[i])), "finite lower <= upper")
-    return lo.astype(np.float32), hi.astype(np.float32)
+    # float32 is what the swarm computes in: round the box inwards, so that positions
+    # never leave the bounds as given (0.1 as float32 is 0.10000000149 > 0.1)
+    lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
+    lo32 = np.where(lo32 < lo, np.nextafter(lo32, np.float32(np.inf)), lo32)
+    hi32 = np.where(hi32 > hi, np.nextafter(hi32, np.float32(-np.inf)), hi32)
+    return lo32, np.maximum(hi32, lo32)
 
 
 def _concrete(*xs) -> bool:
