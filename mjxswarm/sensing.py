@@ -80,6 +80,15 @@ def _spans(config: Config, pose, centres, radius):
 _NO_HIT = np.int32(2**31 - 1)
 
 
+def _materialise(*arrays):
+    """The (K,) arrays unchanged, but computed once. XLA's CPU compiler would otherwise
+    fuse their arithmetic into the (K, W) pixel loop and redo it for every pixel (4x
+    slower camera); a scatter is never fused into its consumers, and
+    optimization_barrier is dropped before fusion on CPU."""
+    index = jnp.arange(arrays[0].shape[0])
+    return tuple(jnp.zeros_like(a).at[index].set(a, unique_indices=True) for a in arrays)
+
+
 def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     """Labels of the analysed camera row for one observing robot.
 
@@ -130,10 +139,7 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     # Pack (depth in 1/65536 m, label) so a single min picks the nearest and its colour.
     key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label      # (K,)
     key = jnp.where(seen & ~is_self, key, _NO_HIT)
-    # Sorting the objects by key changes no result (a min follows) but makes XLA
-    # materialise these per-object values; fused into the pixel loop instead, they are
-    # recomputed for each of the W pixels (measured 4x slower on CPU).
-    key, fwd, left, reach = jax.lax.sort((key, fwd, left, reach), num_keys=1)
+    key, fwd, left, reach = _materialise(key, fwd, left, reach)
     angles = pixel_angles(config)
     ray_x, ray_y = np.cos(angles), np.sin(angles)                               # (W,)
     # (K, W) with pixels innermost, so the min over objects vectorises along the row.

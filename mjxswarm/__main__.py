@@ -1,0 +1,59 @@
+"""`python -m mjxswarm`: the paper's 18 settings, 40 runs each, as one batched call.
+
+Prints mean +- std of both metrics per setting, how long it took and the arena-steps/s.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import jax
+
+from . import presets
+from .config import Config
+from .sim import simulate
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m mjxswarm",
+        description="Run the paper's 18 settings (figures 3-10) and print both metrics.")
+    parser.add_argument("--runs", type=int, default=40, help="runs per setting (default 40)")
+    parser.add_argument("--seconds", type=float, default=180.0,
+                        help="episode length in simulated seconds (default 180)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    parser.add_argument("--camera", choices=("occlusion", "interval"), default="occlusion",
+                        help="camera model (default occlusion)")
+    args = parser.parse_args(argv)
+    if args.runs < 1:
+        parser.error(f"--runs {args.runs}: allowed an integer >= 1")
+    try:
+        config = Config(horizon_s=args.seconds, camera=args.camera)
+    except ValueError as e:
+        parser.error(str(e))
+    names = presets.NAMES
+    batch = presets.batch(names)
+    n_arena_steps = len(names) * args.runs * config.n_steps
+    print(f"mjxswarm: {len(names)} settings x {args.runs} runs x {config.n_steps} steps "
+          f"({args.seconds:g} s) on {jax.devices()[0].platform} ({jax.device_count()} device(s))",
+          flush=True)
+    t0 = time.perf_counter()
+    df = simulate(config, batch, runs=args.runs, seed=args.seed, labels=list(names))
+    elapsed = time.perf_counter() - t0
+    summary = df.groupby("label", sort=False)[["tasks_per_min", "one_minus_d_per_n"]].agg(["mean", "std"])
+    print(f"\n{'setting':8s} {'N/T (tasks/min)':>18s} {'1 - d/N':>18s}  caption")
+    for name in names:
+        row = summary.loc[name]
+        caption = presets.get(name).caption.split(": ", 1)[-1]
+        print(f"{name:8s} {row[('tasks_per_min', 'mean')]:9.2f} ± {row[('tasks_per_min', 'std')]:5.2f}"
+              f"  {row[('one_minus_d_per_n', 'mean')]:9.3f} ± {row[('one_minus_d_per_n', 'std')]:5.3f}"
+              f"  {caption}")
+    print(f"\n{n_arena_steps:,} arena-steps in {elapsed:.1f} s (compilation included): "
+          f"{n_arena_steps / elapsed:,.0f} arena-steps/s")
+    print("For sweeps with tables and figures: python -m mjxswarm.sweep")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
