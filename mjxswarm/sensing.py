@@ -174,12 +174,13 @@ def stimuli(row, n_colours: int = 3):
     previous = jnp.concatenate([jnp.full(row.shape[:-1] + (1,), -2, jnp.int32), row[..., :-1]], axis=-1)
     start = _prefix_max(jnp.where(row != previous, idx, 0))
     run = idx - start + 1                                                       # (..., W)
-    # Pack (run, leftmost end) so one max per colour gives the largest run and its end.
-    packed = run * 128 + (127 - idx)
+    # Pack (run, leftmost end) so one max per colour gives the largest run and its end;
+    # base w so any row width fits (a fixed base of 128 broke rows wider than 128 px).
+    packed = run * w + (w - 1 - idx)
     mask = row[..., None, :] == jnp.arange(n_colours, dtype=jnp.int32)[:, None]  # (..., C, W)
     best = jnp.max(jnp.where(mask, packed[..., None, :], 0), axis=-1)
-    size = best // 128
-    end = 127 - best % 128
+    size = best // w
+    end = w - 1 - best % w
     centre = jnp.where(size > 0, end - (size - 1) / 2.0, (w - 1) / 2.0)
     return size.astype(jnp.float32), centre.astype(jnp.float32)
 
@@ -193,7 +194,9 @@ def interval_stimuli(config: Config, pose, events_xy, events_colour):
     first, last, near, _ = _spans(config, pose, events_xy, radius)
     count = jnp.maximum(last - first + 1, 0)
     colours = jnp.arange(config.n_colours)[:, None]
-    candidate = (jnp.asarray(events_colour)[None, :] == colours) & (count[None, :] > 0)
+    # As in camera_row, a camera inside an event sees nothing of it (near == 0).
+    candidate = ((jnp.asarray(events_colour)[None, :] == colours) & (count[None, :] > 0)
+                 & (near[None, :] > 0))
     key = jnp.where(candidate, near[None, :], jnp.inf)                         # (C, M)
     pick = jnp.argmin(key, axis=1)
     found = jnp.isfinite(jnp.min(key, axis=1))
@@ -241,7 +244,9 @@ _LUT_D, _LUT_V, _LUT_SLOPE, _LUT_CHANGE = _lut_hinges()
 def lut_reading(dist):
     """Webots look-up table by linear interpolation, clamped at both ends, written as a
     sum of hinges (fuses into a few multiply-adds; no search). dist in m."""
-    d = jnp.maximum(dist, 0.0)[..., None]
+    # Clamped to the last knot first: beyond it the hinges cancel (inf gave NaN, and
+    # metres of free space lost float32 precision to the large slopes).
+    d = jnp.clip(dist, 0.0, _LUT_D[-1])[..., None]
     value = _LUT_V[0] + _LUT_SLOPE[0] * d[..., 0]
     value = value + jnp.sum(_LUT_CHANGE * jnp.maximum(d - _LUT_D[1:], 0.0), axis=-1)
     return value
