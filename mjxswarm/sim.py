@@ -172,8 +172,34 @@ def _evaluate(config, params, keys):
 
 
 def _batch_sharding(n_devices: int):
-    mesh = jax.sharding.Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
+    # local devices: under jax.distributed, jax.devices() also lists other hosts' devices,
+    # which this process cannot address
+    mesh = jax.sharding.Mesh(np.array(jax.local_devices()[:n_devices]), ("batch",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def _n_devices(devices: int | None) -> int:
+    local = jax.local_device_count()
+    if devices is None:
+        return local
+    if not isinstance(devices, (int, np.integer)) or not 1 <= devices <= local:
+        raise ValueError(f"devices={devices!r} is out of range: allowed 1..{local} "
+                         "(this process's local devices)")
+    return int(devices)
+
+
+def _place(params: Params, keys, n_dev: int):
+    """Pad the batch to a multiple of n_dev (repeating the last entry) and shard it."""
+    b = params.batch_size
+    pad = (-b) % n_dev
+    if pad:
+        params = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[-1:], pad, 0)]), params)
+        keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], pad, 0)])
+    if n_dev > 1:
+        sharding = _batch_sharding(n_dev)
+        params = jax.device_put(params, sharding)
+        keys = jax.device_put(keys, sharding)
+    return params, keys
 
 
 def evaluate(config: Config, params: Params, keys, devices: int | None = None) -> dict:
@@ -189,17 +215,26 @@ def evaluate(config: Config, params: Params, keys, devices: int | None = None) -
     keys = jnp.asarray(keys)
     if keys.shape[0] != b:
         raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
-    n_dev = devices or jax.local_device_count()
-    pad = (-b) % n_dev
-    if pad:
-        params = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[-1:], pad, 0)]), params)
-        keys = jnp.concatenate([keys, jnp.repeat(keys[-1:], pad, 0)])
-    if n_dev > 1:
-        sharding = _batch_sharding(n_dev)
-        params = jax.device_put(params, sharding)
-        keys = jax.device_put(keys, sharding)
+    params, keys = _place(params, keys, _n_devices(devices))
     out = _evaluate(config, params, keys)
     return {k: np.asarray(v)[:b] for k, v in out.items()}
+
+
+def compile_evaluate(config: Config, batch: int, devices: int | None = None):
+    """Compile `evaluate` for batches of `batch` runs ahead of the first call (the jit
+    cache is shared, so the next `evaluate` of that size does not compile again).
+    Returns the compiled executable's `memory_analysis()` (per device; None where the
+    backend does not report it). Lets a caller time compilation apart from running."""
+    if not isinstance(batch, (int, np.integer)) or batch < 1:
+        raise ValueError(f"batch={batch!r} is out of range: allowed an integer >= 1")
+    params = Params.stack([Params()] * int(batch))
+    keys = jax.vmap(lambda r: run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
+    params, keys = _place(params, keys, _n_devices(devices))
+    compiled = _evaluate.lower(config, params, keys).compile()
+    try:
+        return compiled.memory_analysis()
+    except Exception:  # not every backend implements it
+        return None
 
 
 def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
