@@ -33,5 +33,6 @@ def modulate(config: Config, params, stimulus, received):
     """Eq. (1) on stimuli (R, C) px with reception (R, C); returns px, never negative.
     With alpha = beta = 0 (private strategies) the stimulus is unchanged."""
     w = config.camera_width
-    s = stimulus / w * (1.0 + params.beta) - params.alpha * received
-    return w * jnp.maximum(s, 0.0)
+    # W * (sigma / W * (1 + beta) - alpha * R), written so that alpha = beta = 0 returns
+    # sigma exactly: sigma / W * W rounds 7 px to 7.0000005, which passes a threshold of 7.
+    return jnp.maximum(stimulus * (1.0 + params.beta) - (params.alpha * w) * received, 0.0)

@@ -60,4 +60,7 @@ def adapt_task(params, thresholds, processed):
     up = jnp.where(params.delta_theta > 0, params.theta_up, 0.0) * total
     special = params.spec_up * (total - processed) - params.spec_down * processed
     changed = jnp.maximum(thresholds + up + special, params.lost_threshold)
-    return jnp.where(total > 0, changed, thresholds)
+    # Only where a rule moves thresholds: fixed ones (delta_theta = a = b = 0) stay as set,
+    # even below the floor.
+    moves = (up != 0) | (params.spec_down > 0) | (params.spec_up > 0)
+    return jnp.where((total > 0) & moves, changed, thresholds)
