@@ -1,0 +1,667 @@
+"""Parameter sweeps from TOML files: `python -m mjxswarm.sweep [FILE] [options]`.
+
+A sweep file (schema in docs/sweeps.md) names settings (a list, as the paper's (a)-(f), or
+the cartesian product of grid axes), runs per setting, seed and config overrides. The
+sweep runs every (setting, run) pair as one flat batch through `sim.evaluate`, split into
+chunks of equal size (the last one padded) so that one compiled program serves them all,
+writes each finished chunk atomically, and ends with, under OUT/<name>/:
+
+    runs.parquet    one row per run: setting, label, run, seed, every parameter, every metric
+    summary.csv     per setting: mean, std, sem, 95 % bootstrap interval of each metric, runs
+    figure.png      one panel per metric, one bar per setting, error bars = std
+    manifest.json   sweep file, versions, devices, git revision, timings
+    chunks/         plan.json and one parquet file per finished chunk (for --resume)
+
+Run keys depend only on (seed, setting index, run index) (`sim.run_key`), so rows do not
+depend on chunking, device count or interruptions.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import itertools
+import math
+import os
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import io as mio
+from . import metrics as mmetrics
+from . import presets, spec
+from .config import PARAM_DOCS, PARAM_NAMES, Config, Params
+from .spec import SpecError
+
+__all__ = ["Sweep", "SweepError", "load", "loads", "plan_chunks", "auto_chunk_size",
+           "run", "default_sweep_file", "sweeps_dir", "main", "TOP_KEYS", "SETTING_KEYS",
+           "BASE_KEYS", "CONFIG_KEYS", "DEFAULT_METRICS"]
+
+CONFIG_KEYS = tuple(f.name for f in dataclasses.fields(Config))
+TOP_KEYS = ("name", "description", "runs", "seed", "backend", "metrics", "claims",
+            "config", "base", "settings", "grid")
+BASE_KEYS = ("preset",) + PARAM_NAMES
+SETTING_KEYS = ("label", "preset", "caption", "group") + PARAM_NAMES
+GRID_KEYS = ("label",) + PARAM_NAMES
+DEFAULT_METRICS = ("tasks_per_min", "one_minus_d_per_n")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+_CONFIG_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Config)}
+
+
+class SweepError(RuntimeError):
+    """A sweep that cannot run as asked (e.g. --resume of a changed sweep file)."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Sweep:
+    """A sweep file, resolved: S settings (params batched (S,)), runs each."""
+
+    name: str
+    description: str
+    config: Config
+    params: Params                 # (S,)
+    labels: tuple
+    captions: tuple
+    groups: tuple                  # "" where a setting names no group
+    axes: tuple                    # grid axis names; () for a list of settings
+    runs: int
+    seed: int
+    metrics: tuple                 # shown in the figure and the printed table
+    claims: tuple                  # the paper's statements about this figure
+    source: str                    # the file's text
+    path: str | None = None
+
+    @property
+    def n_settings(self) -> int:
+        return len(self.labels)
+
+    @property
+    def total_runs(self) -> int:
+        return self.n_settings * self.runs
+
+    def fingerprint(self) -> dict:
+        """What makes results differ: the file's text, and runs, seed and backend after
+        command-line overrides. A resumed sweep must match it exactly."""
+        return {"sha256": hashlib.sha256(self.source.encode()).hexdigest(),
+                "runs": self.runs, "seed": self.seed, "backend": self.config.backend}
+
+
+# ---- loading ------------------------------------------------------------------------
+
+def _number(sp: spec.Spec, keys) -> float:
+    return sp.value(keys, "number", allow_inf=True)
+
+
+def _param_values(sp: spec.Spec, keys, table: dict) -> dict:
+    return {k: _number(sp, (*keys, k)) for k in table if k in PARAM_NAMES}
+
+
+def _preset_values(sp: spec.Spec, keys) -> dict | None:
+    name = sp.value(keys, "str", default=None, choices=presets.NAMES)
+    return None if name is None else presets.get(name).params.to_dict()
+
+
+def _config(sp: spec.Spec, backend: str | None) -> Config:
+    table = sp.check_keys(("config",), CONFIG_KEYS) if "config" in sp.data else {}
+    values = {}
+    for k, v in table.items():
+        default = _CONFIG_DEFAULTS[k]
+        kind = {bool: "bool", int: "int", float: "float", str: "str"}[type(default)]
+        values[k] = sp.value(("config", k), kind)
+    top = sp.value(("backend",), "str", default=None)
+    if top is not None:
+        if "backend" in values:
+            raise sp.error(("backend",), "is set twice (top level and [config]): set it once")
+        values["backend"] = top
+    if backend is not None:
+        values["backend"] = backend
+    with sp.converting(("config",) if "config" in sp.data else ("backend",), CONFIG_KEYS):
+        return Config(**values)
+
+
+def _fmt(v: float) -> str:
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return f"{v:g}"
+
+
+def _settings_list(sp, base_preset, base_values):
+    items = sp.value(("settings",), "list")
+    if not items:
+        raise sp.error(("settings",), "is empty: give at least one [[settings]] table")
+    out = []
+    seen: dict = {}
+    for i, _ in enumerate(items):
+        keys = ("settings", i)
+        table = sp.check_keys(keys, SETTING_KEYS, required=("label",))
+        label = sp.value((*keys, "label"), "str")
+        if not label:
+            raise sp.error((*keys, "label"), "is empty: give each setting a label, e.g. \"a\"")
+        if label in seen:
+            raise sp.error((*keys, "label"), f"= {label!r} is used twice (also settings[{seen[label]}])")
+        seen[label] = i
+        values = dict(_preset_values(sp, (*keys, "preset")) or base_preset or {})
+        values.update(base_values)
+        values.update(_param_values(sp, keys, table))
+        with sp.converting(keys, PARAM_NAMES):
+            params = Params(**values)
+        caption = sp.value((*keys, "caption"), "str", default="")
+        group = sp.value((*keys, "group"), "str", default="")
+        out.append((label, caption, group, params))
+    return out, ()
+
+
+def _grid(sp, base_preset, base_values):
+    table = sp.check_keys(("grid",), GRID_KEYS)
+    axes = [k for k in table if k != "label"]
+    if not axes:
+        raise sp.error(("grid",), f"has no axes: give one or more parameters, each with an "
+                       f"array of values; valid keys: {', '.join(GRID_KEYS)}")
+    values_of = {}
+    for a in axes:
+        vals = sp.value(("grid", a), "list")
+        if not vals:
+            raise sp.error(("grid", a), "is empty: give at least one value")
+        vals = [_number(sp, ("grid", a, j)) for j in range(len(vals))]
+        for j, v in enumerate(vals):
+            if v in vals[:j]:
+                raise sp.error(("grid", a, j), f"= {_fmt(v)} appears twice on this axis")
+        with sp.converting(("grid",), PARAM_NAMES):
+            Params(**{**(base_preset or {}), **base_values, a: vals})  # range check, axis line
+        values_of[a] = vals
+    fmt = sp.value(("grid", "label"), "str", default=None)
+    out = []
+    for combo in itertools.product(*(values_of[a] for a in axes)):
+        point = dict(zip(axes, combo))
+        if fmt is None:
+            label = ", ".join(f"{a}={_fmt(v)}" for a, v in point.items())
+        else:
+            try:
+                label = fmt.format(**point)
+            except (KeyError, IndexError, ValueError) as e:
+                raise sp.error(("grid", "label"), f"= {fmt!r} cannot be formatted ({e!r}): "
+                               f"use the axis names {', '.join(axes)}, e.g. \"{{{axes[0]}:g}}\"")
+        with sp.converting(("grid",), PARAM_NAMES):
+            params = Params(**{**(base_preset or {}), **base_values, **point})
+        out.append((label, "", "", params))
+    labels = [o[0] for o in out]
+    if len(set(labels)) != len(labels):
+        raise sp.error(("grid", "label"), "gives the same label to two grid points: use every axis")
+    return out, tuple(axes)
+
+
+def parse(sp: spec.Spec, *, runs: int | None = None, seed: int | None = None,
+          backend: str | None = None) -> Sweep:
+    """A Sweep from a parsed spec; runs/seed/backend (command-line) override the file."""
+    sp.check_keys((), TOP_KEYS, required=("name",))
+    name = sp.value(("name",), "str")
+    if not _NAME.match(name):
+        raise sp.error(("name",), f"= {name!r} is not allowed: it names the output folder; use "
+                       "letters, digits, '_', '-', '.' (starting with a letter or digit)")
+    description = sp.value(("description",), "str", default="")
+    file_runs = sp.value(("runs",), "int", default=40, lo=1)
+    file_seed = sp.value(("seed",), "int", default=0, lo=0, hi=2**31 - 1)
+    config = _config(sp, backend)
+    base_table = sp.check_keys(("base",), BASE_KEYS) if "base" in sp.data else {}
+    base_preset = _preset_values(sp, ("base", "preset")) if "base" in sp.data else None
+    base_values = _param_values(sp, ("base",), base_table)
+    if base_values or base_preset:
+        with sp.converting(("base",), PARAM_NAMES):
+            Params(**{**(base_preset or {}), **base_values})
+    has_settings, has_grid = "settings" in sp.data, "grid" in sp.data
+    if has_settings == has_grid:
+        raise sp.error((), "needs exactly one of [[settings]] (a list of labelled settings) "
+                       "and [grid] (axes of a cartesian product)"
+                       + ("; it has both" if has_settings else "; it has neither"))
+    rows, axes = (_settings_list if has_settings else _grid)(sp, base_preset, base_values)
+    valid_metrics = mmetrics.metric_names(config)
+    metric_list = sp.value(("metrics",), "list", default=list(DEFAULT_METRICS))
+    if not metric_list:
+        raise sp.error(("metrics",), "is empty: name at least one metric")
+    if "metrics" in sp.data:
+        for j, _ in enumerate(metric_list):
+            sp.value(("metrics", j), "str", choices=valid_metrics)
+    claims = sp.value(("claims",), "list", default=[])
+    for j, _ in enumerate(claims):
+        sp.value(("claims", j), "str")
+    return Sweep(
+        name=name, description=description, config=config,
+        params=Params.stack([r[3] for r in rows]),
+        labels=tuple(r[0] for r in rows), captions=tuple(r[1] for r in rows),
+        groups=tuple(r[2] for r in rows), axes=axes,
+        runs=file_runs if runs is None else runs, seed=file_seed if seed is None else seed,
+        metrics=tuple(metric_list), claims=tuple(claims), source=sp.text,
+        path=None if sp.path is None else str(sp.path))
+
+
+def loads(text: str, path=None, **overrides) -> Sweep:
+    """A Sweep from TOML text (see `parse` for the overrides)."""
+    return parse(spec.loads(text, path), **overrides)
+
+
+def load(path, **overrides) -> Sweep:
+    """A Sweep from a TOML file (see `parse` for the overrides)."""
+    return parse(spec.load(path), **overrides)
+
+
+def sweeps_dir() -> Path | None:
+    """The sweeps/ folder shipped beside the package (a source checkout or `pip install
+    -e .`), else ./sweeps, else None."""
+    for d in (Path(__file__).resolve().parent.parent / "sweeps",
+              Path(__file__).resolve().parent / "sweeps", Path.cwd() / "sweeps"):
+        if (d / "paper.toml").is_file():
+            return d
+    return None
+
+
+def default_sweep_file() -> Path:
+    """sweeps/paper.toml, found relative to the package; a clear error when absent."""
+    d = sweeps_dir()
+    if d is None:
+        here = Path(__file__).resolve().parent
+        raise SpecError("no FILE given and the default sweep sweeps/paper.toml was not found "
+                        f"(looked beside the package in {here.parent / 'sweeps'} and in "
+                        f"{Path.cwd() / 'sweeps'}); pass a sweep file: "
+                        "python -m mjxswarm.sweep path/to/sweep.toml", file="sweeps/paper.toml")
+    return d / "paper.toml"
+
+
+def resolve_file(arg: str | None) -> Path:
+    """FILE as given; a bare name ("fig3_4_fixed") means that file in sweeps/."""
+    if arg is None:
+        return default_sweep_file()
+    p = Path(arg)
+    if p.exists() or p.suffix == ".toml" or os.sep in arg:
+        return p
+    d = sweeps_dir()
+    if d is not None and (d / f"{arg}.toml").is_file():
+        return d / f"{arg}.toml"
+    return p
+
+
+# ---- chunking -----------------------------------------------------------------------
+
+# Arenas per device from which a call is no longer overhead-bound (measured: CPU
+# saturates at tens of arenas; MJX/JAX on a GPU needs tens of thousands), and the most
+# worth putting in one chunk (larger gives no speed, only coarser progress and resume).
+_EFFICIENT = {"cpu": (64, 512)}
+_EFFICIENT_ACCEL = (32768, 65536)
+
+
+def per_arena_bytes(config: Config) -> int:
+    """Conservative device memory per arena in a chunk (bytes). The planar backend
+    measured about 11.5 KB at the default config (XLA memory_analysis); this allows 20x for
+    other backends' layouts and fusion choices; MJX's contact arrays get 50x more."""
+    camera = config.n_robots * (config.n_robots + config.n_events) * config.camera_width
+    est = 4 * 16 * (camera + 64 * config.n_robots + 8 * config.n_events) + 4096
+    return est * (50 if config.backend == "mjx" else 1)
+
+
+def memory_budget(platform: str, override_gib: float | None = None) -> int:
+    """Bytes per device a chunk may use: the override; on an accelerator, half its
+    memory (bytes_limit); on CPU 4 GiB (holds on a 24 GiB machine beside other work)."""
+    if override_gib is not None:
+        return int(override_gib * 2**30)
+    if platform != "cpu":
+        import jax
+        try:
+            limit = jax.local_devices()[0].memory_stats()["bytes_limit"]
+            return int(limit * 0.5)
+        except Exception:
+            return 8 * 2**30
+    return 4 * 2**30
+
+
+def auto_chunk_size(total: int, n_devices: int, platform: str, arena_bytes: int,
+                    budget_bytes: int, target_chunks: int = 8) -> int:
+    """Runs per chunk: about total/target_chunks, at least the efficient batch and at most
+    the worthwhile one (per device), within the memory budget, a multiple of the device
+    count, and balanced so the padded last chunk wastes little."""
+    lo, hi = _EFFICIENT.get(platform, _EFFICIENT_ACCEL)
+    want = min(max(lo * n_devices, math.ceil(total / target_chunks)), hi * n_devices)
+    cap = max(1, budget_bytes // max(arena_bytes, 1)) * n_devices
+    size = max(1, min(want, cap, total))
+    n_chunks = math.ceil(total / size)
+    size = math.ceil(total / n_chunks)
+    return math.ceil(size / n_devices) * n_devices
+
+
+def plan_chunks(total: int, chunk_size: int) -> list[tuple[int, int]]:
+    """[start, stop) ranges of the flat run index, chunk_size each but the last."""
+    return [(s, min(s + chunk_size, total)) for s in range(0, total, chunk_size)]
+
+
+# ---- execution ----------------------------------------------------------------------
+
+def _chunk_frame(sweep: Sweep, start: int, stop: int, chunk_size: int,
+                 devices: int | None) -> pd.DataFrame:
+    """Rows [start, stop) of the flat (setting, run) batch, computed in a padded batch of
+    chunk_size so every chunk hits the same compiled program. Columns as `simulate`."""
+    import jax
+    import jax.numpy as jnp
+
+    from . import sim
+    ids = np.arange(start, start + chunk_size)
+    ids = np.minimum(ids, stop - 1)                  # pad by repeating the last run
+    setting, run_id = ids // sweep.runs, ids % sweep.runs
+    flat = sweep.params[setting]
+    seed = sweep.seed
+    keys = jax.vmap(lambda si, ri: sim.run_key(seed, si, ri))(
+        jnp.asarray(setting, jnp.uint32), jnp.asarray(run_id, jnp.uint32))
+    out = sim.evaluate(sweep.config, flat, keys, devices=devices)
+    n = stop - start
+    table = {"setting": setting[:n].astype(np.int64),
+             "label": np.asarray(sweep.labels, dtype=object)[setting[:n]]}
+    if any(sweep.groups):
+        table["group"] = np.asarray(sweep.groups, dtype=object)[setting[:n]]
+    table["run"] = run_id[:n].astype(np.int64)
+    table["seed"] = np.full(n, seed, dtype=np.int64)
+    for name in PARAM_NAMES:
+        table[name] = np.asarray(getattr(flat, name))[:n]
+    for k, v in out.items():
+        table[k] = v[:n]
+    return pd.DataFrame(table)
+
+
+def _chunk_path(chunks_dir: Path, i: int) -> Path:
+    return chunks_dir / f"chunk_{i:06d}.parquet"
+
+
+def _read_chunk(path: Path, start: int, stop: int) -> pd.DataFrame | None:
+    """A finished chunk, or None when absent or not the rows it should hold."""
+    if not path.is_file():
+        return None
+    try:
+        df = pd.read_parquet(path)
+    except Exception:
+        return None
+    return df if len(df) == stop - start else None
+
+
+def _summary_columns(sweep: Sweep) -> list[str]:
+    """Parameters that differ between settings (grid axes first)."""
+    d = sweep.params.to_dict()
+    varying = [n for n in PARAM_NAMES if np.unique(d[n]).size > 1]
+    return list(sweep.axes) + [n for n in varying if n not in sweep.axes]
+
+
+def summarise(sweep: Sweep, runs: pd.DataFrame, n_boot: int = 1000) -> pd.DataFrame:
+    """Per-setting table: setting, label, [group], varying parameters, runs, and mean,
+    std, sem, 95 % bootstrap interval of every metric."""
+    from . import tables
+    metric_cols = list(mmetrics.metric_names(sweep.config))
+    stats = tables.summarise(runs, ["setting"], metric_cols, n_boot=n_boot, seed=sweep.seed)
+    stats = stats.sort_values("setting", kind="stable").reset_index(drop=True)
+    idx = stats["setting"].to_numpy()
+    front = {"setting": idx, "label": np.asarray(sweep.labels, dtype=object)[idx]}
+    if any(sweep.groups):
+        front["group"] = np.asarray(sweep.groups, dtype=object)[idx]
+    d = sweep.params.to_dict()
+    for n in _summary_columns(sweep):
+        front[n] = d[n][idx]
+    return pd.concat([pd.DataFrame(front), stats.drop(columns=["setting"])], axis=1)
+
+
+def _barrier(name: str) -> None:
+    import jax
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+        multihost_utils.sync_global_devices(name)
+
+
+def _say(quiet: bool, *lines: str) -> None:
+    if not quiet:
+        print(*lines, sep="\n", flush=True)
+
+
+def run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | None = None,
+        resume: bool = False, quiet: bool = False, devices: int | None = None,
+        memory_gib: float | None = None, n_boot: int = 1000) -> dict:
+    """Run a sweep, writing OUT/<name>/{runs.parquet, summary.csv, figure.png,
+    manifest.json} and chunks/ (for resume). Returns the manifest (paths under "files").
+
+    resume: keep the finished chunks of an earlier run of the same sweep and run the rest;
+    refused (SweepError) when the sweep file, runs, seed or backend changed. Under
+    jax.distributed, process p runs chunks p, p+P, p+2P, ... (shared OUT needed) and
+    process 0 writes the outputs."""
+    import jax
+    from tqdm.auto import tqdm
+
+    from . import plots, sim, tables
+    t_wall = time.perf_counter()
+    if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+        raise ValueError(f"chunk_size={chunk_size!r} is out of range: allowed an integer >= 1")
+    n_dev = sim._n_devices(devices)
+    platform = jax.local_devices()[0].platform
+    proc, n_proc = jax.process_index(), jax.process_count()
+    total = sweep.total_runs
+    folder = Path(out) / sweep.name
+    chunks_dir = folder / "chunks"
+    plan_path = chunks_dir / "plan.json"
+    fingerprint = sweep.fingerprint()
+    arena_bytes = per_arena_bytes(sweep.config)
+    budget = memory_budget(platform, memory_gib)
+
+    # the plan: chunk size, fixed for the life of the sweep (resume reuses it)
+    previous = None
+    if plan_path.is_file():
+        import json
+        try:
+            previous = json.loads(plan_path.read_text())
+        except (OSError, ValueError):
+            previous = None
+    if resume and previous is not None:
+        old = previous.get("fingerprint", {})
+        changed = [k for k in fingerprint if old.get(k) != fingerprint[k]]
+        if changed:
+            what = {"sha256": "the sweep file's contents", "runs": "--runs / runs",
+                    "seed": "--seed / seed", "backend": "--backend / backend"}
+            detail = "; ".join(
+                f"{what[k]}: {str(old.get(k))[:12]} then, {str(fingerprint[k])[:12]} now"
+                for k in changed)
+            raise SweepError(
+                f"cannot --resume {folder}: the sweep changed since that run started "
+                f"({detail}). Rerun without --resume to start over, or pass another --out.")
+        if chunk_size is not None and chunk_size != previous["chunk_size"]:
+            raise SweepError(
+                f"cannot --resume {folder} with --chunk-size {chunk_size}: it was started with "
+                f"{previous['chunk_size']}; drop --chunk-size to reuse it")
+        chunk_size = int(previous["chunk_size"])
+        if previous.get("git_revision") != mio.git_revision():
+            _say(quiet, f"note: resuming results made at git revision "
+                        f"{previous.get('git_revision')}; this code is {mio.git_revision()}")
+    elif resume:
+        _say(quiet, f"note: nothing to resume in {folder}; starting from the beginning")
+    if chunk_size is None:
+        chunk_size = auto_chunk_size(total, n_dev, platform, arena_bytes, budget)
+    chunks = plan_chunks(total, chunk_size)
+    if proc == 0:
+        if not resume and chunks_dir.is_dir():
+            stale = sorted(chunks_dir.glob("chunk_*.parquet"))
+            if stale and previous is not None and len(stale) < previous.get("n_chunks", 0):
+                _say(quiet, f"note: discarding {len(stale)} finished chunks of an earlier, "
+                            f"unfinished run in {folder} (use --resume to continue one)")
+            for f in stale:
+                f.unlink()
+        for f in chunks_dir.glob(".*.tmp") if chunks_dir.is_dir() else ():
+            f.unlink()  # a write that a kill interrupted: never renamed, never counted
+        plan = {"fingerprint": fingerprint, "chunk_size": chunk_size, "n_chunks": len(chunks),
+                "total_runs": total, "git_revision": mio.git_revision()}
+        mio.atomic_write_json(plan_path, plan)
+    _barrier("mjxswarm.sweep.plan")
+
+    done = {i for i, (a, b) in enumerate(chunks)
+            if _read_chunk(_chunk_path(chunks_dir, i), a, b) is not None}
+    todo = [i for i in range(len(chunks)) if i not in done and i % n_proc == proc]
+    steps = sweep.config.n_steps
+    _say(quiet, f"sweep {sweep.name}: {sweep.n_settings} settings x {sweep.runs} runs x "
+                f"{sweep.config.horizon_s:g} s ({steps} steps) = {total} runs, in "
+                f"{len(chunks)} chunks of {chunk_size} on {n_dev} {platform} device(s)"
+                + (f"; {len(done)} already done" if done else ""))
+
+    compile_s = 0.0
+    memory = None
+    if todo:
+        t0 = time.perf_counter()
+        memory = sim.compile_evaluate(sweep.config, chunk_size, devices=n_dev)
+        compile_s = time.perf_counter() - t0
+        _say(quiet, f"compiled in {compile_s:.1f} s")
+    run_s, steps_run = 0.0, 0
+    bar = tqdm(total=len(todo), unit="chunk", disable=quiet, desc=sweep.name, leave=True,
+               dynamic_ncols=True)
+    try:
+        for i in todo:
+            a, b = chunks[i]
+            t0 = time.perf_counter()
+            frame = _chunk_frame(sweep, a, b, chunk_size, n_dev)
+            run_s += time.perf_counter() - t0
+            steps_run += (b - a) * steps
+            mio.atomic_write_parquet(frame, _chunk_path(chunks_dir, i))
+            bar.set_postfix_str(f"{steps_run / max(run_s, 1e-9):,.0f} arena-steps/s")
+            bar.update(1)
+    finally:
+        bar.close()
+    _barrier("mjxswarm.sweep.chunks")
+    rate = steps_run / run_s if run_s > 0 else None
+    if proc != 0:
+        return {"files": {}, "arena_steps_per_s": rate, "compile_s": compile_s}
+
+    frames = []
+    for i, (a, b) in enumerate(chunks):
+        df = _read_chunk(_chunk_path(chunks_dir, i), a, b)
+        if df is None:
+            raise SweepError(f"chunk {i} of {folder} is missing after the run; rerun with --resume")
+        frames.append(df)
+    runs_df = pd.concat(frames, ignore_index=True)
+    assert len(runs_df) == total and not runs_df.duplicated(["setting", "run"]).any()
+    summary = summarise(sweep, runs_df, n_boot=n_boot)
+    files = {"runs": folder / "runs.parquet", "summary": folder / "summary.csv",
+             "figure": folder / "figure.png", "manifest": folder / "manifest.json"}
+    mio.atomic_write_parquet(runs_df, files["runs"])
+    mio.atomic_write_text(files["summary"], summary.to_csv(index=False))
+    fig = plots.bar_figure(summary, sweep.metrics, group="group" if any(sweep.groups) else None,
+                           title=sweep.description or sweep.name,
+                           notes=[f"Paper: {c}" for c in sweep.claims])
+    mio.atomic_write_bytes(files["figure"], plots.figure_png(fig))
+    wall_s = time.perf_counter() - t_wall
+    manifest = mio.manifest(
+        sweep={"name": sweep.name, "file": sweep.path, "text": sweep.source,
+               "runs": sweep.runs, "seed": sweep.seed, "settings": sweep.n_settings,
+               "labels": list(sweep.labels), "config": dataclasses.asdict(sweep.config),
+               "fingerprint": fingerprint},
+        execution={"chunk_size": chunk_size, "chunks": len(chunks), "chunks_run": len(todo),
+                   "chunks_resumed": len(done), "devices_used": n_dev, "platform": platform,
+                   "memory_budget_bytes": budget,
+                   "compiled_temp_bytes_per_device":
+                       None if memory is None else int(memory.temp_size_in_bytes)},
+        timing={"wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
+                "arena_steps_run": steps_run, "arena_steps_per_s": rate},
+        files={k: str(v) for k, v in files.items()})
+    mio.atomic_write_json(files["manifest"], manifest)
+    if not quiet:
+        print()
+        print(tables.format_table(summary[["label", "runs"] + [c for c in summary.columns
+                                  if any(c.startswith(m + "_") for m in sweep.metrics)]],
+                                  sweep.metrics, index=["label"]))
+        for c in sweep.claims:
+            print(textwrap_claim(c))
+        print()
+        rate_txt = f", {rate:,.0f} arena-steps/s" if rate else ""
+        print(f"done in {wall_s:.1f} s (compile {compile_s:.1f} s{rate_txt})")
+        for k in ("runs", "summary", "figure", "manifest"):
+            print(f"{k:>9}: {files[k]}")
+    return manifest
+
+
+def textwrap_claim(text: str) -> str:
+    import textwrap
+    return textwrap.fill(f"paper: {text}", 100, subsequent_indent="       ")
+
+
+# ---- command line -------------------------------------------------------------------
+
+def _int_flag(flag: str, lo: int, hi: int | None = None):
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} {s!r}: expected an integer") from None
+        if v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" + (f" and <= {hi}" if hi is not None else "")
+            raise argparse.ArgumentTypeError(f"{flag} {v}: out of range, allowed {rng}")
+        return v
+    return parse
+
+
+def _float_flag(flag: str):
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} {s!r}: expected a number") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{flag} {v}: out of range, allowed > 0")
+        return v
+    return parse
+
+
+def _parser() -> argparse.ArgumentParser:
+    from .config import BACKENDS
+    p = argparse.ArgumentParser(
+        prog="python -m mjxswarm.sweep",
+        description="Run a parameter sweep described by a TOML file (schema: docs/sweeps.md) "
+                    "and write runs.parquet, summary.csv, figure.png and manifest.json under "
+                    "OUT/<name>/.",
+        epilog="Examples: python -m mjxswarm.sweep  (the whole paper: sweeps/paper.toml); "
+               "python -m mjxswarm.sweep fig5_6_adaptive --runs 10; "
+               "python -m mjxswarm.sweep my.toml --out /tmp/r --resume")
+    p.add_argument("file", nargs="?", metavar="FILE",
+                   help="sweep file, or the name of one in sweeps/ (e.g. fig3_4_fixed); "
+                        "default: sweeps/paper.toml (all 18 settings of the paper)")
+    p.add_argument("--runs", type=_int_flag("--runs", 1), metavar="N",
+                   help="runs per setting (overrides the file's `runs`; default there: 40)")
+    p.add_argument("--seed", type=_int_flag("--seed", 0, 2**31 - 1), metavar="S",
+                   help="base seed (overrides the file's `seed`); run keys depend only on "
+                        "(seed, setting, run)")
+    p.add_argument("--backend", choices=BACKENDS, metavar="B",
+                   help=f"physics backend, one of {', '.join(BACKENDS)} (overrides the file)")
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output folder; results go to DIR/<name>/ (default: results)")
+    p.add_argument("--chunk-size", type=_int_flag("--chunk-size", 1), metavar="RUNS",
+                   help="runs per compiled call, overriding the automatic choice (which fits "
+                        "a memory budget and keeps devices busy); all chunks have this size, "
+                        "the last one padded")
+    p.add_argument("--memory-gib", type=_float_flag("--memory-gib"), metavar="GIB",
+                   help="memory budget per device for the automatic chunk size (default: half "
+                        "an accelerator's memory, 4 GiB on CPU)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished chunks of an interrupted run of the same sweep in "
+                        "DIR/<name>/ and run only the rest; refused if the sweep changed")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, table or messages")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        path = resolve_file(args.file)
+        sweep = load(path, runs=args.runs, seed=args.seed, backend=args.backend)
+        run(sweep, args.out, chunk_size=args.chunk_size, resume=args.resume, quiet=args.quiet,
+            memory_gib=args.memory_gib)
+    except (SpecError, SweepError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted: finished chunks are saved; rerun with --resume to continue",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
