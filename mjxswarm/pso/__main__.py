@@ -1,0 +1,56 @@
+"""`python -m mjxswarm.pso [FILE] [--iterations N] [--particles P] [--runs R] [--seed S]
+[--out DIR] [--resume] [--quiet]`: tune the parameters declared in FILE (docs/pso.md)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+DEFAULT_FILE = "sweeps/pso_private_adaptive.toml"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m mjxswarm.pso",
+        description="Noise-resistant particle swarm tuning of the allocation strategy's "
+                    "parameters on the simulator (schema of FILE: docs/pso.md). Each iteration "
+                    "evaluates all particles (and re-evaluates their personal bests) in one "
+                    "batched simulate call; the best candidates are re-evaluated at the end, "
+                    "beside the paper's settings of the same strategy, on the same seeds.")
+    parser.add_argument("file", nargs="?", default=DEFAULT_FILE,
+                        help=f"tuning file (TOML); default {DEFAULT_FILE}")
+    parser.add_argument("--iterations", type=int, help="PSO iterations (overrides the file)")
+    parser.add_argument("--particles", type=int, help="swarm size (overrides the file)")
+    parser.add_argument("--runs", type=int, help="runs per evaluation (overrides the file)")
+    parser.add_argument("--seed", type=int, help="seed of the swarm and of every run's key")
+    parser.add_argument("--out", default="results",
+                        help="output root; files go to OUT/<name>/ (default: results)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue from OUT/<name>/checkpoint.npz; ends with exactly the "
+                             "result of an uninterrupted run (refused if the file changed)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no summary table")
+    args = parser.parse_args(argv)
+
+    from ..spec import SpecError
+    from . import tune, tunespec
+    try:
+        spec = tunespec.load(Path(args.file)).with_overrides(
+            iterations=args.iterations, particles=args.particles, runs=args.runs, seed=args.seed)
+    except SpecError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        parser.error(str(e))
+    try:
+        tune.run(spec, args.out, resume=args.resume, quiet=args.quiet)
+    except ValueError as e:
+        if "refusing to resume" in str(e):
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

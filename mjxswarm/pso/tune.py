@@ -1,0 +1,413 @@
+"""The tuning driver behind `python -m mjxswarm.pso`: the swarm over the simulator.
+
+Per iteration, ONE batched `simulate` call evaluates every asked row (the P new
+positions and, with re-evaluation, the P personal bests) `runs` times. Row j of
+iteration t uses setting id t * E + j (E rows per iteration) for its run keys, so every
+evaluation draws fresh episodes, and the whole run is a pure function of the file and
+the seed: a resumed run repeats exactly what the uninterrupted one would have done.
+
+The final selection re-evaluates the best candidates (weighted mode: the
+`final_candidates` personal bests of best running mean; Pareto mode: every archive
+member), the base preset and the paper's settings of the strategy with `final_runs`
+runs each, all on the SAME run keys (setting id iterations * E, runs 0..final_runs-1):
+common random numbers, so their differences are paired and fair.
+
+Outputs under DIR/<name>/ (each written atomically, see mjxswarm.io):
+    checkpoint.npz     swarm state + history after every iteration (for --resume)
+    history.parquet    one row per evaluation (rewritten every iteration)
+    final.parquet      one row per run of the final re-evaluation
+    best.json          chosen setting, paper's best beside it, intervals, differences
+    front.parquet      Pareto mode: the re-evaluated archive
+    convergence.png, front.png (Pareto mode), manifest.json
+"""
+from __future__ import annotations
+
+import dataclasses
+import io as _bytes_io
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .. import io as mio
+from .. import presets, tables
+from ..config import PARAM_NAMES, Params
+from ..sim import simulate
+from . import core
+from .archive import non_dominated
+from .minimize import init_key, iteration_key
+from .tunespec import METRICS, TuneSpec
+
+ROLES = ("position", "pbest")
+CHECKPOINT = "checkpoint.npz"
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """What a tuning run produced: the output folder, best.json's content, the history
+    and (Pareto mode) the re-evaluated front; timings in seconds."""
+    out_dir: Path
+    best: dict
+    history: pd.DataFrame
+    front: pd.DataFrame | None
+    timings: dict
+
+
+# ---- objective ----------------------------------------------------------------------
+
+def score(spec: TuneSpec, metrics: dict) -> np.ndarray:
+    """Weighted sum of normalised metrics, sum_m weight_m * metric_m / scale_m (maximised)."""
+    return sum(spec.weights[m] * np.asarray(metrics[m], np.float64) / spec.scales[m]
+               for m in METRICS)
+
+
+def fitness(spec: TuneSpec, means: dict) -> np.ndarray:
+    """What the swarm minimises, from per-row metric means: -score (E,) in weighted mode,
+    (-N/T, -(1 - d/N)) (E, 2) in Pareto mode."""
+    if spec.mode == "pareto":
+        return -np.stack([np.asarray(means[m], np.float64) for m in METRICS], axis=1)
+    return -score(spec, means)
+
+
+def evaluate_rows(spec: TuneSpec, values: np.ndarray, setting_ids: np.ndarray, runs: int
+                  ) -> tuple[pd.DataFrame, dict]:
+    """All rows (E, D) of searched values in one simulate call, runs each. Returns the
+    run table and per-row means {metric: (E,)} in row order."""
+    df = simulate(spec.config, spec.space.params(values), runs=runs, seed=spec.seed,
+                  settings=setting_ids)
+    means = df.groupby("setting", sort=False)[list(METRICS)].mean().reindex(setting_ids)
+    return df, {m: means[m].to_numpy(np.float64) for m in METRICS}
+
+
+# ---- checkpoint ---------------------------------------------------------------------
+
+def _save_checkpoint(path: Path, spec: TuneSpec, state, done: int, history: dict,
+                     convergence: dict) -> None:
+    arrays = {f"state/{k}": v for k, v in core.state_to_arrays(state).items()}
+    arrays.update({f"history/{k}": np.asarray(v) for k, v in history.items()})
+    arrays.update({f"convergence/{k}": np.asarray(v) for k, v in convergence.items()})
+    arrays["fingerprint"] = np.array(spec.fingerprint())
+    arrays["done"] = np.array(done)
+    buf = _bytes_io.BytesIO()
+    np.savez(buf, **arrays)
+    mio.atomic_write_bytes(path, buf.getvalue())
+
+
+def _load_checkpoint(path: Path, spec: TuneSpec):
+    with np.load(path, allow_pickle=False) as z:
+        if str(z["fingerprint"]) != spec.fingerprint():
+            raise ValueError(
+                f"{path}: refusing to resume: the checkpoint was written for a different "
+                "tuning file or different --particles/--iterations/--runs/--seed; run without "
+                "--resume to start over")
+        state = core.state_from_arrays({k[6:]: z[k] for k in z.files if k.startswith("state/")})
+        history = {k[8:]: list(z[k]) for k in z.files if k.startswith("history/")}
+        convergence = {k[12:]: list(z[k]) for k in z.files if k.startswith("convergence/")}
+        return state, int(z["done"]), history, convergence
+
+
+# ---- history ------------------------------------------------------------------------
+
+def _history_frame(spec: TuneSpec, history: dict) -> pd.DataFrame:
+    df = pd.DataFrame({k: np.asarray(v) for k, v in history.items()})
+    if "role" in df:
+        df["role"] = pd.Categorical.from_codes(df["role"].astype(int), ROLES)
+    return df
+
+
+def _append_history(spec, history, t, rows, values, means, before, state, setting_ids,
+                    best_score):
+    """One row per evaluated row of iteration t. evaluations: how many evaluations the
+    evaluated point has had, this one included; replaced: the new position became its
+    particle's personal best; pbest_*: the particle's personal best after this iteration."""
+    p = spec.options.particles
+    e = rows.shape[0]
+    particle = np.arange(e) % p
+    is_pbest = np.arange(e) >= p
+    n0 = np.asarray(before.pbest_n)[particle]
+    evaluations = np.where(n0 == 0, 2 if spec.options.reevaluate else 1,
+                           np.where(is_pbest, n0 + 1, 1))
+    moved_in = np.all(np.asarray(state.pbest_x) == np.asarray(before.position), axis=1) \
+        & (np.asarray(before.pbest_n) > 0)
+    cols = {
+        "iteration": np.full(e, t), "particle": particle, "role": is_pbest.astype(np.int8),
+        "setting": setting_ids, "evaluations": evaluations,
+        "replaced": np.where(is_pbest, False, moved_in[particle]),
+    }
+    for i, n in enumerate(spec.space.names):
+        cols[n] = values[:, i]
+    for m in METRICS:
+        cols[m] = means[m]
+    cols["score"] = score(spec, means)
+    pf = np.asarray(state.pbest_f, np.float64)[particle]
+    if spec.mode == "pareto":
+        cols["pbest_tasks_per_min"] = -pf[:, 0]
+        cols["pbest_one_minus_d_per_n"] = -pf[:, 1]
+        cols["archive_size"] = np.full(e, int(np.sum(state.archive.valid)))
+    else:
+        cols["fitness"] = -cols["score"]
+        cols["pbest_fitness"] = pf[:, 0]
+    cols["pbest_evaluations"] = np.asarray(state.pbest_n)[particle]
+    cols["best_score"] = np.full(e, best_score)
+    for k, v in cols.items():
+        history.setdefault(k, []).extend(np.asarray(v).tolist())
+
+
+def _best_score(spec, state) -> float:
+    """Current best estimate of the weighted score: the best personal best (weighted), or
+    the best archive member by the weighted score (Pareto)."""
+    if spec.mode == "pareto":
+        valid = np.asarray(state.archive.valid)
+        if not valid.any():
+            return float("nan")
+        f = -np.asarray(state.archive.f, np.float64)[valid]
+        return float(np.max(score(spec, {m: f[:, i] for i, m in enumerate(METRICS)})))
+    return float(-state.best_f[0])
+
+
+def _describe_values(spec, values) -> str:
+    short = {"theta": "θ", "steepness": "n", "delta_theta": "δθ", "alpha": "α", "beta": "β",
+             "spec_down": "a", "spec_up": "b"}
+    return " ".join(f"{short.get(n, n)}={v:.3g}" for n, v in zip(spec.space.names, values))
+
+
+# ---- final selection ----------------------------------------------------------------
+
+def _candidates(spec: TuneSpec, state) -> list[tuple[str, np.ndarray, dict]]:
+    """(label, searched values (D,), PSO estimate) of the swarm's candidates."""
+    out, seen = [], set()
+    if spec.mode == "pareto":
+        valid = np.asarray(state.archive.valid)
+        xs = np.asarray(state.archive.x)[valid]
+        fs = np.asarray(state.archive.f, np.float64)[valid]
+        ns = np.asarray(state.archive.n)[valid]
+        order = np.argsort(fs[:, 0], kind="stable")
+        for rank, i in enumerate(order):
+            est = {f"estimate_{m}": float(-fs[i, k]) for k, m in enumerate(METRICS)}
+            est["estimate_evaluations"] = int(ns[i])
+            out.append((f"front{rank}", xs[i], est))
+    else:
+        f = np.asarray(state.pbest_f[:, 0], np.float64)
+        order = np.argsort(f, kind="stable")
+        for i in order:
+            key = np.asarray(state.pbest_x[i]).tobytes()
+            if key in seen:
+                continue
+            seen.add(key)
+            out.append((f"pso{len(out)}", np.asarray(state.pbest_x[i]),
+                        {"estimate_score": float(-f[i]),
+                         "estimate_evaluations": int(state.pbest_n[i])}))
+            if len(out) == spec.final_candidates:
+                break
+    return out
+
+
+def _params_dict(p: Params) -> dict:
+    return {n: float(np.asarray(getattr(p, n))) for n in PARAM_NAMES}
+
+
+def _stats(summary_row: pd.Series, metric: str) -> dict:
+    return {s: float(summary_row[f"{metric}_{s}"]) for s in tables.STATS}
+
+
+def final_selection(spec: TuneSpec, state, rows_per_iteration: int) -> dict:
+    """Re-evaluate candidates, base preset and paper settings on common run keys.
+    Returns {"runs": DataFrame, "summary": DataFrame, "best": dict, "front": DataFrame|None}."""
+    cands = _candidates(spec, state)
+    labels, settings, kinds, estimates = [], [], [], []
+    for label, u, est in cands:
+        values = spec.space.decode(u[None])[0]
+        labels.append(label)
+        settings.append(spec.space.params(values[None])[0])
+        kinds.append("pso")
+        estimates.append(est)
+    labels.append(f"preset:{spec.preset}")
+    settings.append(spec.space.base)
+    kinds.append("start")
+    estimates.append({})
+    for name in spec.compare:
+        labels.append(name)
+        settings.append(presets.get(name).params)
+        kinds.append("paper")
+        estimates.append({})
+    final_id = spec.iterations * rows_per_iteration      # never used by an iteration
+    batch = Params.stack(settings)
+    df = simulate(spec.config, batch, runs=spec.final_runs, seed=spec.seed,
+                  settings=np.full(len(settings), final_id), labels=labels)
+    df["score"] = score(spec, {m: df[m].to_numpy() for m in METRICS})
+    summary = tables.summarise(df, "label", [*METRICS, "score"], seed=spec.seed)
+    summary["kind"] = kinds
+    summary = summary.set_index("label", drop=False)
+
+    own = [l for l, k in zip(labels, kinds) if k in ("pso", "start")]
+    chosen = max(own, key=lambda l: (summary.loc[l, "score_mean"], -labels.index(l)))
+    paper = [l for l, k in zip(labels, kinds) if k == "paper"]
+    paper_best = max(paper, key=lambda l: (summary.loc[l, "score_mean"], -labels.index(l)))
+
+    def entry(label):
+        i = labels.index(label)
+        p = settings[i]
+        row = summary.loc[label]
+        out = {"label": label, "source": kinds[i],
+               "searched": {n: float(np.asarray(getattr(p, n))) for n in spec.space.names},
+               "params": _params_dict(p),
+               "metrics": {m: _stats(row, m) for m in METRICS},
+               "score": _stats(row, "score"), "runs": int(row["runs"])}
+        if kinds[i] == "paper":
+            out["caption"] = presets.get(label).caption
+        out.update(estimates[i])
+        return out
+
+    # paired differences: same run keys, run r of both settings shares its initial state
+    a = df[df.label == chosen].sort_values("run")
+    b = df[df.label == paper_best].sort_values("run")
+    diff = {}
+    for m in [*METRICS, "score"]:
+        d = a[m].to_numpy(np.float64) - b[m].to_numpy(np.float64)
+        lo, hi = tables.bootstrap_ci(d, seed=spec.seed)
+        diff[m] = {"mean": float(d.mean()), "ci_low": lo, "ci_high": hi,
+                   "sem": float(d.std(ddof=1) / math.sqrt(d.size))}
+
+    front = None
+    if spec.mode == "pareto":
+        members = [l for l, k in zip(labels, kinds) if k == "pso"]
+        fr = summary.loc[members].reset_index(drop=True)
+        for n in spec.space.names:
+            fr[n] = [float(np.asarray(getattr(settings[labels.index(l)], n))) for l in members]
+        for m in METRICS:
+            fr[f"estimate_{m}"] = [estimates[labels.index(l)][f"estimate_{m}"] for l in members]
+        if len(fr):
+            f = -fr[[f"{m}_mean" for m in METRICS]].to_numpy(np.float32)
+            fr["non_dominated"] = np.asarray(non_dominated(f, np.ones(len(fr), bool)))
+        else:
+            fr["non_dominated"] = []
+        fr["chosen"] = fr["label"] == chosen
+        front = fr
+
+    best = {
+        "name": spec.name, "file": spec.path, "strategy": spec.strategy, "mode": spec.mode,
+        "objective": {"score": "sum of weight * metric / scale over the metrics, maximised",
+                      "weights": spec.weights, "scales": spec.scales},
+        "search": {d.name: d.describe() for d in spec.space.dims},
+        "budget": {"particles": spec.options.particles, "iterations": spec.iterations,
+                   "runs_per_evaluation": spec.runs, "reevaluate": spec.options.reevaluate,
+                   "evaluations": int(state.evaluations),
+                   "episodes": int(state.evaluations) * spec.runs,
+                   "final_runs": spec.final_runs, "episode_s": spec.config.horizon_s},
+        "final_seeds": {"seed": spec.seed, "setting": int(final_id),
+                        "runs": [0, spec.final_runs - 1],
+                        "note": "every final setting ran on these same run keys"},
+        "chosen": entry(chosen),
+        "paper_best": entry(paper_best),
+        "chosen_minus_paper_best": diff,
+        "start": entry(f"preset:{spec.preset}"),
+        "paper_settings": [entry(l) for l in paper],
+        "candidates": [entry(l) for l in own],
+    }
+    return {"runs": df, "summary": summary.reset_index(drop=True), "best": best, "front": front}
+
+
+# ---- the run ------------------------------------------------------------------------
+
+def run(spec: TuneSpec, out="results", *, resume: bool = False, quiet: bool = False
+        ) -> TuneResult:
+    """Tune, checkpointing every iteration; with resume, continue from DIR/<name>/'s
+    checkpoint (refused if it came from another spec). Returns a TuneResult."""
+    from . import plots   # matplotlib only when a run actually writes figures
+
+    out_dir = Path(out) / spec.name
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = out_dir / CHECKPOINT
+    opts = spec.options
+    e = opts.rows
+    lower, upper = spec.space.bounds
+    wall0 = time.perf_counter()
+    if resume and ckpt.exists():
+        state, done, history, convergence = _load_checkpoint(ckpt, spec)
+    else:
+        if resume and not quiet:
+            print(f"no checkpoint in {out_dir}: starting from the beginning", file=sys.stderr)
+        x0 = None
+        if spec.seed_preset:
+            base = spec.space.base_values()
+            inside = all(d.lower <= v <= d.upper for d, v in zip(spec.space.dims, base))
+            if inside:
+                x0 = spec.space.encode(base[None])
+        state = core.init(init_key(spec.seed), lower, upper, opts, x0=x0)
+        done, history, convergence = 0, {}, {}
+
+    from tqdm.auto import tqdm
+    bar = tqdm(total=spec.iterations, initial=done, desc=spec.name, unit="it",
+               disable=quiet, file=sys.stderr, dynamic_ncols=True)
+    iteration_s = []
+    try:
+        for t in range(done, spec.iterations):
+            t0 = time.perf_counter()
+            rows, state = core.ask(iteration_key(spec.seed, t), state, opts)
+            before = state
+            rows = np.asarray(rows)
+            values = spec.space.decode(rows)
+            ids = t * e + np.arange(e)
+            _, means = evaluate_rows(spec, values, ids, spec.runs)
+            state = core.tell(state, fitness(spec, means), opts)
+            best = _best_score(spec, state)
+            _append_history(spec, history, t, rows, values, means, before, state, ids, best)
+            for k, v in (("iteration", t), ("best_score", best),
+                         ("archive_size", int(np.sum(state.archive.valid))),
+                         ("swarm_median_score", float(np.median(score(spec, means)[: opts.particles])))):
+                convergence.setdefault(k, []).append(v)
+            _save_checkpoint(ckpt, spec, state, t + 1, history, convergence)
+            mio.atomic_write_parquet(_history_frame(spec, history), out_dir / "history.parquet")
+            iteration_s.append(time.perf_counter() - t0)
+            if spec.mode == "pareto":
+                bar.set_postfix_str(f"front {convergence['archive_size'][-1]}, best score {best:.4f}")
+            else:
+                bar.set_postfix_str(f"best score {best:.4f} at "
+                                    f"{_describe_values(spec, spec.space.decode(np.asarray(state.best_x)[None])[0])}")
+            bar.update(1)
+    finally:
+        bar.close()
+
+    t0 = time.perf_counter()
+    final = final_selection(spec, state, e)
+    final_s = time.perf_counter() - t0
+    history_df = _history_frame(spec, history)
+    mio.atomic_write_parquet(history_df, out_dir / "history.parquet")
+    mio.atomic_write_parquet(final["runs"], out_dir / "final.parquet")
+    mio.atomic_write_json(out_dir / "best.json", final["best"])
+    conv = pd.DataFrame(convergence)
+    plots.convergence(conv, final["best"], out_dir / "convergence.png")
+    if final["front"] is not None:
+        mio.atomic_write_parquet(final["front"], out_dir / "front.parquet")
+        plots.front(history_df, final["front"], final["summary"], final["best"],
+                    out_dir / "front.png")
+    timings = {"iteration_s": iteration_s, "final_s": final_s,
+               "wall_s": time.perf_counter() - wall0, "resumed_at": done if resume else None}
+    mio.atomic_write_json(out_dir / "manifest.json", mio.manifest(
+        command="python -m mjxswarm.pso", tuning_file=spec.path, tuning_text=spec.text,
+        fingerprint=spec.fingerprint(), particles=opts.particles, iterations=spec.iterations,
+        runs=spec.runs, seed=spec.seed, rows_per_iteration=e,
+        episodes_per_iteration=e * spec.runs, final_episodes=len(final["runs"]),
+        config=dataclasses.asdict(spec.config), **timings))
+    if not quiet:
+        _report(spec, final, out_dir)
+    return TuneResult(out_dir=out_dir, best=final["best"], history=history_df,
+                      front=final["front"], timings=timings)
+
+
+def _report(spec: TuneSpec, final: dict, out_dir: Path) -> None:
+    best = final["best"]
+    s = final["summary"]
+    print(tables.format_table(s[["label", "runs", *[c for c in s.columns if c.startswith(
+        tuple(f"{m}_" for m in [*METRICS, "score"]))]]], [*METRICS, "score"], index=["label"]))
+    c, p = best["chosen"], best["paper_best"]
+    d = best["chosen_minus_paper_best"]["score"]
+    print(f"\nchosen {c['label']}: {_describe_values(spec, list(c['searched'].values()))}; "
+          f"score {c['score']['mean']:.4f} vs paper's best {p['label']} {p['score']['mean']:.4f} "
+          f"(difference {d['mean']:+.4f}, 95% CI [{d['ci_low']:+.4f}, {d['ci_high']:+.4f}], "
+          f"{best['final_seeds']['runs'][1] + 1} paired runs)")
+    print(f"outputs in {out_dir}/")
