@@ -363,8 +363,8 @@ def _chunk_frame(sweep: Sweep, start: int, stop: int, chunk_size: int,
     table["seed"] = np.full(n, seed, dtype=np.int64)
     for name in PARAM_NAMES:
         table[name] = np.asarray(getattr(flat, name))[:n]
-    for k, v in out.items():
-        table[k] = v[:n]
+    for k in mmetrics.metric_names(sweep.config):   # evaluate's dict comes back key-sorted
+        table[k] = out[k][:n]
     return pd.DataFrame(table)
 
 
