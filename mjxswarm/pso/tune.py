@@ -372,9 +372,9 @@ def run(spec: TuneSpec, out="results", *, resume: bool = False, quiet: bool = Fa
     finally:
         bar.close()
 
-    t0 = time.perf_counter()
+    final_started = time.perf_counter()
     final = final_selection(spec, state, e)
-    final_s = time.perf_counter() - t0
+    final_s = time.perf_counter() - final_started
     history_df = _history_frame(spec, history)
     mio.atomic_write_parquet(history_df, out_dir / "history.parquet")
     mio.atomic_write_parquet(final["runs"], out_dir / "final.parquet")
@@ -385,7 +385,7 @@ def run(spec: TuneSpec, out="results", *, resume: bool = False, quiet: bool = Fa
         mio.atomic_write_parquet(final["front"], out_dir / "front.parquet")
         plots.front(history_df, final["front"], final["summary"], final["best"],
                     out_dir / "front.png")
-    timings = {"iteration_s": iteration_s, "final_s": final_s,
+    timings = {"iteration_s": iteration_s, "final_s": final_s, "final_started": final_started,
                "wall_s": time.perf_counter() - wall0, "resumed_at": done if resume else None}
     mio.atomic_write_json(out_dir / "manifest.json", mio.manifest(
         command="python -m mjxswarm.pso", tuning_file=spec.path, tuning_text=spec.text,
