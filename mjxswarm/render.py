@@ -6,7 +6,9 @@ simulates) with `mujoco.Renderer` offscreen, for a `SimState` of either backend:
 poses go into qpos, events into the mocap bodies and their materials. Headless use needs
 an OpenGL backend chosen before mujoco is imported: `MUJOCO_GL=egl` (GPU) or
 `MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa` (software; Debian: `apt-get install
-libosmesa6`). `episode_video` needs no OpenGL: it draws 2-D frames with Pillow.
+libosmesa6`). Importing this module first picks one of them itself when neither
+MUJOCO_GL nor DISPLAY is set. `episode_video` needs no OpenGL: it draws 2-D frames with
+Pillow.
 
 Materials (models/arena.xml): events have emission 1 and no specular, so their pixels
 read 255 in their own channel and 0 in the others; floor, walls and robots stay under
@@ -15,15 +17,35 @@ rule of the reference controller. No multisampling: a pixel is its centre's samp
 """
 from __future__ import annotations
 
+import atexit
+import ctypes.util
 import functools
 import math
+import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from .config import Config
+
+
+def _default_gl() -> None:
+    """Choose a headless OpenGL backend when the user chose none and mujoco is not yet
+    imported (it reads MUJOCO_GL once, at import): OSMesa, else EGL, and only if its
+    library is installed, since mujoco fails to import with a backend it cannot load."""
+    if "mujoco" in sys.modules or os.environ.get("MUJOCO_GL") or os.environ.get("DISPLAY"):
+        return
+    for backend, lib in (("osmesa", "OSMesa"), ("egl", "EGL")):
+        if ctypes.util.find_library(lib):
+            os.environ["MUJOCO_GL"] = backend
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            return
+
+
+_default_gl()
 
 COLOUR_THRESHOLD = 250  # a channel >= this labels the pixel with that colour
 _EVENT_MATERIALS = ("event_red", "event_green", "event_blue")
@@ -45,6 +67,7 @@ class _Scene:
                                      for j in range(config.n_events)], dtype=np.int64)
         self.materials = np.array([name(mujoco.mjtObj.mjOBJ_MATERIAL, m) for m in _EVENT_MATERIALS])
         self.renderers: dict = {}
+        _SCENES.append(self)
 
     def renderer(self, height: int, width: int):
         key = (height, width)
@@ -81,6 +104,18 @@ class _Scene:
 @functools.lru_cache(maxsize=8)
 def _scene(config: Config) -> _Scene:
     return _Scene(config)
+
+
+@atexit.register
+def _close_renderers() -> None:
+    # Close GL contexts while the GL library is still loaded: left to the garbage
+    # collector at interpreter exit, mujoco.Renderer.__del__ prints a TypeError.
+    while _SCENES:
+        for r in _SCENES.pop().renderers.values():
+            r.close()
+
+
+_SCENES: list = []
 
 
 def camera_image(config: Config, state, robot: int) -> np.ndarray:

@@ -29,6 +29,7 @@ import functools
 import math
 import string
 from importlib import resources
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -56,9 +57,13 @@ class Tuning:
     unroll: unroll factor of the substep scan (compile time vs run time).
     events: include the event mocap bodies in the physics model (they never collide;
         False drops them from physics, the renderer always has them).
+    integrator: "Euler" (semi-implicit; the servo gain is dead-beat for it) or
+        "implicitfast" (for comparison: its implicit servo only halves the velocity
+        error per substep at this gain).
+    eulerdamp: Euler's implicit joint damping (there is no joint damping: off).
     """
 
-    iterations: int = 2
+    iterations: int = 1
     ls_iterations: int = 4
     warmstart: bool = True
     collision: str = "sphere"
@@ -66,12 +71,17 @@ class Tuning:
     solimp: tuple = (0.95, 0.99, 0.001)
     unroll: int = 1
     events: bool = False
+    integrator: str = "Euler"
+    eulerdamp: bool = False
 
     def __post_init__(self) -> None:
         for name in ("iterations", "ls_iterations", "unroll"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}={v!r} is out of range: allowed an integer >= 1")
+        if self.integrator not in ("Euler", "implicitfast"):
+            raise ValueError(f"integrator={self.integrator!r} is out of range: allowed "
+                             "'Euler' or 'implicitfast'")
         if self.collision not in ("sphere", "cylinder"):
             raise ValueError(f"collision={self.collision!r} is out of range: allowed "
                              "'sphere' or 'cylinder'")
@@ -86,7 +96,13 @@ class MjxPhysics(NamedTuple):
 
 
 def _template(name: str) -> string.Template:
-    return string.Template(resources.files("mjxswarm.models").joinpath(name).read_text())
+    """A template from the installed package mjxswarm.models (wheel or editable), or from
+    the models/ folder of a source checkout run without installing (PYTHONPATH=.)."""
+    try:
+        folder = resources.files("mjxswarm.models")
+    except ModuleNotFoundError:
+        folder = Path(__file__).resolve().parents[2] / "models"
+    return string.Template(folder.joinpath(name).read_text())
 
 
 def _fmt(x: float) -> str:
@@ -125,11 +141,12 @@ def mjcf(config: Config, tuning: Tuning = TUNING, *, events: bool = True) -> str
         for i in range(config.n_robots))
     half = config.arena_size / 2
     return arena.substitute(
-        timestep=_fmt(timestep), iterations=tuning.iterations, ls_iterations=tuning.ls_iterations,
+        timestep=_fmt(timestep), integrator=tuning.integrator,
+        eulerdamp="enable" if tuning.eulerdamp else "disable", iterations=tuning.iterations, ls_iterations=tuning.ls_iterations,
         warmstart="enable" if tuning.warmstart else "disable",
         solref=" ".join(map(_fmt, tuning.solref)), solimp=" ".join(map(_fmt, tuning.solimp)),
         arena=_fmt(config.arena_size), half=_fmt(half), wall_half=_fmt(WALL_HEIGHT / 2),
-        top_z=_fmt(half / math.tan(math.radians(22.5)) + 0.05), top_fovy="45",
+        top_fovy=_fmt(config.arena_size + 0.04),
         robots=robots, events=evs, actuators=actuators)
 
 

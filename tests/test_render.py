@@ -1,0 +1,136 @@
+"""Rendering: MuJoCo's camera against the analytic camera row, top views, animations.
+
+Skips (with the reason) only when no OpenGL backend can create a context; importing
+mjxswarm.render first picks OSMesa or EGL when MUJOCO_GL is unset and one is installed.
+"""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import jax
+import numpy as np
+import pytest
+
+import mjxswarm
+from mjxswarm import Config, Params, presets, render, sensing
+
+C = Config()
+
+
+@pytest.fixture(scope="module")
+def gl():
+    try:
+        import mujoco
+        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+        mujoco.Renderer(m, 8, 8).close()
+    except Exception as e:  # any failure to load or start OpenGL
+        pytest.skip(f"no OpenGL backend for mujoco.Renderer (set MUJOCO_GL=egl or "
+                    f"osmesa; Debian: apt-get install libosmesa6): {type(e).__name__}: {e}")
+
+
+def _scene(rng, config=C, clustered=False):
+    """Random non-overlapping robots (uniform headings) and uniform events; clustered
+    scenes pack everything into a 0.6 m square so robots often occlude events."""
+    half = config.arena_size / 2
+    box = 0.3 if clustered else half
+    centre = rng.uniform(-(half - box), half - box, 2) if clustered else np.zeros(2)
+    lo = centre - (box - config.robot_radius)
+    hi = centre + (box - config.robot_radius)
+    xy = []
+    while len(xy) < config.n_robots:
+        p = rng.uniform(lo, hi)
+        if all(np.linalg.norm(p - q) >= 2 * config.robot_radius for q in xy):
+            xy.append(p)
+    pose = np.concatenate([np.array(xy), rng.uniform(-np.pi, np.pi, (config.n_robots, 1))], 1)
+    ev = rng.uniform(centre - (box - config.event_radius), centre + (box - config.event_radius),
+                     (config.n_events, 2))
+    return SimpleNamespace(pose=pose.astype(np.float32), events_xy=ev.astype(np.float32),
+                           events_colour=rng.integers(0, 3, config.n_events).astype(np.int32))
+
+
+def camera_validation(n_scenes=200, seed=0, config=C):
+    """Analytic `camera_row` vs row `camera_row` of `camera_image` (>= 250 rule) over
+    n_scenes scenes (half clustered), every robot's view. Returns a dict of figures."""
+    rng = np.random.default_rng(seed)
+    analytic = jax.jit(lambda p, r, e, k: sensing.camera_row(config, p, r, e, k))
+    unoccluded = jax.jit(lambda p, e, k: sensing.camera_row(config, p, p[None, :2], e, k))
+    same = total = runs_ok = views = occluded_views = seen_views = 0
+    for s in range(n_scenes):
+        st = _scene(rng, config, clustered=s % 2 == 1)
+        for i in range(config.n_robots):
+            a = np.asarray(analytic(st.pose[i], st.pose[:, :2], st.events_xy, st.events_colour))
+            b = render.camera_labels(config, st, i)
+            same += int(np.sum(a == b))
+            total += a.size
+            sa = np.asarray(sensing.stimuli(a)[0])
+            sb = np.asarray(sensing.stimuli(b)[0])
+            runs_ok += bool(np.all(np.abs(sa - sb) <= 1))
+            views += 1
+            free = np.asarray(unoccluded(st.pose[i], st.events_xy, st.events_colour))
+            occluded_views += bool(np.any((free >= 0) & (a < 0)))
+            seen_views += bool(np.any(a >= 0))
+    return dict(views=views, pixel_agreement=same / total, run_agreement=runs_ok / views,
+                occluded_views=occluded_views, views_with_colour=seen_views)
+
+
+def test_camera_matches_mujoco_renderer(gl):
+    """The issue's validation: >= 200 random scenes; labels agree on >= 98 % of pixels and
+    every colour's largest run is within 1 px in >= 95 % of views."""
+    fig = camera_validation(200)
+    print(fig)
+    assert fig["views"] == 200 * C.n_robots
+    assert fig["pixel_agreement"] >= 0.98, fig
+    assert fig["run_agreement"] >= 0.95, fig
+    # the scenes exercised what matters: colours in view, and robots hiding events
+    assert fig["views_with_colour"] > 0.5 * fig["views"], fig
+    assert fig["occluded_views"] > 0.05 * fig["views"], fig
+
+
+def test_camera_image_sees_event_ahead(gl):
+    """An event 0.3 m straight ahead is a centred run of saturated pixels on row 18; the
+    robot's own body and the floor are never labelled."""
+    st = SimpleNamespace(
+        pose=np.array([[0.0, 0.0, 0.5], [0.5, 0.5, 0.0]], np.float32),
+        events_xy=np.array([[0.33 * np.cos(0.5), 0.33 * np.sin(0.5)],
+                            [-0.7, -0.7]], np.float32),
+        events_colour=np.array([2, 0], np.int32))
+    c = C.replace(n_robots=2, n_events=2)
+    img = render.camera_image(c, st, 0)
+    assert img.shape == (39, 52, 3) and img.dtype == np.uint8
+    labels = render.pixel_labels(img[c.camera_row])
+    blue = np.flatnonzero(labels == 2)
+    assert blue.size >= 5 and set(labels.tolist()) <= {-1, 2}
+    assert abs(blue.mean() - (c.camera_width - 1) / 2) <= 1.0
+    assert np.all(img[c.camera_row, blue, 2] >= 250) and np.all(img[c.camera_row, blue, :2] == 0)
+    bottom = render.pixel_labels(img[-1])
+    assert np.all(bottom == -1)                      # floor: never a colour
+    with pytest.raises(ValueError, match="robot"):
+        render.camera_image(c, st, 2)
+
+
+def test_top_view_and_state_of_mjx_backend(gl):
+    c = C.replace(backend="mjx")
+    state = mjxswarm.reset(c, Params(), jax.random.PRNGKey(4))
+    img = render.top_view(c, state, size=200)
+    assert img.shape == (200, 200, 3)
+    labels = render.pixel_labels(img)
+    for colour in np.unique(np.asarray(state.events_colour)):
+        assert np.sum(labels == colour) > 4, f"colour {colour} missing from the top view"
+    with pytest.raises(ValueError, match="pose"):
+        render.top_view(c.replace(n_robots=4), state)
+
+
+def test_episode_video_gif(tmp_path):
+    """A GIF of a short run: one frame per drawn step, robots and events visible."""
+    from PIL import Image
+    c = C.replace(horizon_s=3.2)                     # 50 steps
+    ro = mjxswarm.rollout(c, presets.get("fig3a").params, mjxswarm.run_key(0, 0, 0))
+    path = render.episode_video(c, ro, tmp_path / "run.gif", size=160, every=5)
+    with Image.open(path) as im:
+        assert im.n_frames == 10 and im.size == (160, 176)
+        frame = np.asarray(im.convert("RGB"))
+    # events drawn in their colours: some strongly red, green or blue pixels
+    strong = (frame.max(-1) > 150) & (frame.min(-1) < 60)
+    assert strong.sum() > 20
+    with pytest.raises(ValueError, match="suffix"):
+        render.episode_video(c, ro.trajectory, tmp_path / "run.avi")
