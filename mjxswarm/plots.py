@@ -44,11 +44,14 @@ def bar_figure(summary, metrics: Sequence[str], *, label: str = "label", group: 
         colours = [palette[order.index(g) % len(palette)] for g in groups]
     else:
         colours = [palette[0]] * n
-    width = max(4.0, 0.45 * n + 1.5)
     note_lines = [w for note in notes for w in textwrap.wrap(note, 110)]
-    height = 3.6 + 0.17 * len(note_lines)
-    fig, axes = plt.subplots(1, len(metrics), figsize=(width * len(metrics), height),
-                             squeeze=False)
+    stacked = n > 10  # many bars: panels one above the other, not side by side
+    width = max(4.0, 0.45 * n + 1.5) * (1 if stacked else len(metrics))
+    panel_h = 3.0 if stacked else 3.6
+    height = panel_h * (len(metrics) if stacked else 1) + 0.17 * len(note_lines)
+    shape = (len(metrics), 1) if stacked else (1, len(metrics))
+    fig, grid = plt.subplots(*shape, figsize=(max(width, 6.0), height), squeeze=False)
+    axes = [list(grid.ravel())]
     for ax, m in zip(axes[0], metrics):
         means = summary[f"{m}_mean"].to_numpy()
         stds = summary[f"{m}_std"].to_numpy()

@@ -295,8 +295,9 @@ _EFFICIENT_ACCEL = (32768, 65536)
 
 def per_arena_bytes(config: Config) -> int:
     """Conservative device memory per arena in a chunk (bytes). The planar backend
-    measured about 11.5 KB at the default config (XLA memory_analysis); this allows 20x for
-    other backends' layouts and fusion choices; MJX's contact arrays get 50x more."""
+    measured about 11.5 KB at the default config (XLA memory_analysis); this estimate, about
+    280 KB there, allows some 25x for other backends' layouts and fusion choices; MJX's
+    contact arrays get 50x more. The compiled program's real figure goes to the manifest."""
     camera = config.n_robots * (config.n_robots + config.n_events) * config.camera_width
     est = 4 * 16 * (camera + 64 * config.n_robots + 8 * config.n_events) + 4096
     return est * (50 if config.backend == "mjx" else 1)
@@ -481,7 +482,8 @@ def run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | N
         chunk_size = auto_chunk_size(total, n_dev, platform, arena_bytes, budget)
     chunks = plan_chunks(total, chunk_size)
     if proc == 0:
-        if not resume and chunks_dir.is_dir():
+        fresh = not (resume and previous is not None)
+        if fresh and chunks_dir.is_dir():
             stale = sorted(chunks_dir.glob("chunk_*.parquet"))
             if stale and previous is not None and len(stale) < previous.get("n_chunks", 0):
                 _say(quiet, f"note: discarding {len(stale)} finished chunks of an earlier, "
