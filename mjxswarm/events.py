@@ -9,11 +9,15 @@ from .config import Config
 
 def spawn(config: Config, key, shape=()):
     """Uniform positions (..., 2) inside the arena and uniform colours (...)."""
-    k_xy, k_colour = jax.random.split(key)
+    # One draw of 3 words per event (x, y, colour): this runs every step for every event.
+    bits = jax.random.bits(key, shape + (3,), jnp.uint32)
     half = config.arena_size / 2 - config.event_radius
-    xy = jax.random.uniform(k_xy, shape + (2,), minval=-half, maxval=half)
-    colour = jax.random.randint(k_colour, shape, 0, config.n_colours)
-    return xy, colour.astype(jnp.int32)
+    # 24 high bits -> uniform in [0, 1), as jax.random.uniform does with the mantissa.
+    unit = (bits[..., :2] >> 8).astype(jnp.float32) * (1.0 / (1 << 24))
+    xy = (2.0 * unit - 1.0) * half
+    # Modulo bias of 2^32 mod C is below 1e-9 for C <= 3.
+    colour = (bits[..., 2] % config.n_colours).astype(jnp.int32)
+    return xy, colour
 
 
 def process(config: Config, params, key, positions, events_xy, events_colour, events_work):
@@ -33,8 +37,9 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     worker = jnp.argmin(jnp.where(contact, d2, jnp.inf), axis=0)                  # (M,)
     n_robots = positions.shape[0]
     credit = (worker[None, :] == jnp.arange(n_robots)[:, None]) & done[None, :]   # (R, M)
-    colour_1h = (events_colour[:, None] == jnp.arange(config.n_colours)).astype(jnp.int32)
-    processed = credit.astype(jnp.int32) @ colour_1h                               # (R, C)
+    colour_1h = events_colour[:, None] == jnp.arange(config.n_colours)            # (M, C)
+    # A broadcast sum, not an integer matmul (slow on GPU).
+    processed = jnp.sum(credit[:, :, None] & colour_1h[None], axis=1, dtype=jnp.int32)  # (R, C)
     new_xy, new_colour = spawn(config, key, events_colour.shape)
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)

@@ -9,15 +9,23 @@ def wrap_angle(a):
     return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
 
 
-def ray_circle_distance(origin, angle, centres, radius):
+def _unit(direction):
+    if isinstance(direction, tuple):
+        return direction
+    return jnp.cos(direction), jnp.sin(direction)
+
+
+def ray_circle_distance(origin, direction, centres, radius):
     """Distance along rays to the first crossing of circles; inf where a ray misses.
 
-    origin: (..., 2) ray origins; angle: (...) ray directions (rad, CCW from +x);
+    origin: (..., 2) ray origins; direction: (...) ray angles (rad, CCW from +x) or a
+    pair (ux, uy) of unit-vector components, each (...);
     centres: (K, 2); radius: scalar or (K,). Returns (..., K) in metres. A ray that
     starts inside a circle hits it at distance 0.
     """
     # Components written out: XLA's CPU backend runs sums over size-2 axes as slow calls.
-    dx, dy = jnp.cos(angle)[..., None], jnp.sin(angle)[..., None]               # (..., 1)
+    ux, uy = _unit(direction)
+    dx, dy = ux[..., None], uy[..., None]                                      # (..., 1)
     rx = centres[:, 0] - origin[..., 0:1]                                      # (..., K)
     ry = centres[:, 1] - origin[..., 1:2]
     along = rx * dx + ry * dy
@@ -30,9 +38,10 @@ def ray_circle_distance(origin, angle, centres, radius):
     return jnp.where(inside, 0.0, jnp.where(hit, t, jnp.inf))
 
 
-def ray_wall_distance(origin, angle, half_size):
-    """Distance along rays from inside the square [-h, h]^2 to its walls. origin (..., 2)."""
-    c, s = jnp.cos(angle), jnp.sin(angle)
+def ray_wall_distance(origin, direction, half_size):
+    """Distance along rays from inside the square [-h, h]^2 to its walls. origin (..., 2);
+    direction as for `ray_circle_distance`."""
+    c, s = _unit(direction)
     # A zero component never reaches that pair of walls: divide by a tiny number instead.
     c = jnp.where(jnp.abs(c) < 1e-9, 1e-9, c)
     s = jnp.where(jnp.abs(s) < 1e-9, 1e-9, s)

@@ -44,36 +44,44 @@ def camera_origin(config: Config, pose):
         [jnp.cos(pose[..., 2]), jnp.sin(pose[..., 2])], axis=-1)
 
 
-def _spans(config: Config, pose, centres, radius):
-    """Angular-width projection of circles onto the image row.
+def _camera_frame(config: Config, pose, centres):
+    """Centres (K, 2) in the camera frame of pose (3,): forward and leftward offsets (m).
+    Written out rather than as sums over size-2 axes or a 2x2 matmul, which XLA's CPU
+    backend runs as slow library calls."""
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    origin = camera_origin(config, pose)
+    dx, dy = centres[:, 0] - origin[0], centres[:, 1] - origin[1]
+    return dx * c + dy * s, dy * c - dx * s
 
-    A circle at distance D and bearing phi (from the camera, relative to the heading)
-    subtends the angles phi +- asin(r / D); pixel j's ray, at angle atan(u_j / f), hits it
-    exactly when its angle lies in that interval, i.e. for j in [first, last].
-    centres (K, 2), radius (K,). Returns first, last (K,) int32 pixel indices (first >
-    last when the circle is out of view; the whole row when the camera is inside it),
-    near (K,) distance from the camera to the circle's near side (m), and cos(phi).
+
+def _spans(config: Config, pose, centres, radius):
+    """Angular-width projection of circles onto the image row, without trigonometry.
+
+    A circle at camera-frame offset (x, y), distance D, radius r, has its tangent rays
+    along (x q -+ y r, y q +- x r) with q = sqrt(D^2 - r^2) (left edge, right edge).
+    An edge pointing forward lands at image coordinate W/2 - f * tan(edge); one pointing
+    sideways or back lies beyond the image's border on its side. Pixel j is covered when
+    its centre j + 0.5 lies between the two: exactly the pixels whose rays hit the circle.
+    centres (K, 2), radius (K,). Returns first, last (K,) int32 (first > last when out of
+    view; the whole row when the camera is inside) and near (K,) = D - r (m).
     """
     w = config.camera_width
     f = focal_px(config)
-    origin = camera_origin(config, pose)
-    rel = centres - origin
-    dist = jnp.sqrt(jnp.sum(rel**2, axis=-1))
-    bearing = wrap_angle(jnp.arctan2(rel[:, 1], rel[:, 0]) - pose[2])
-    half = jnp.arcsin(jnp.clip(radius / jnp.maximum(dist, 1e-9), 0.0, 1.0))
-    # Clip just outside the view so tan() stays finite; a span wholly beyond the clip
-    # (including circles behind the camera) is out of view.
-    lim = config.camera_fov / 2 + 0.05
-    in_view = jnp.abs(bearing) - half < lim
-    a_left = jnp.clip(bearing + half, -lim, lim)
-    a_right = jnp.clip(bearing - half, -lim, lim)
-    first = jnp.ceil(w / 2 - 0.5 - f * jnp.tan(a_left))
-    last = jnp.floor(w / 2 - 0.5 - f * jnp.tan(a_right))
-    inside = dist < radius
-    first = jnp.where(inside, 0, jnp.where(in_view, jnp.maximum(first, 0), w)).astype(jnp.int32)
-    last = jnp.where(inside, w - 1, jnp.where(in_view, jnp.minimum(last, w - 1), -1)).astype(jnp.int32)
-    near = jnp.maximum(dist - radius, 0.0)
-    return first, last, near, jnp.cos(bearing)
+    x, y = _camera_frame(config, pose, centres)
+    dist2 = x * x + y * y
+    q = jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0))
+    far = 1e6
+    lx, ly = x * q - y * radius, y * q + x * radius          # left edge direction
+    rx, ry = x * q + y * radius, y * q - x * radius          # right edge direction
+    p_left = jnp.where(lx > 0, w / 2 - f * ly / jnp.where(lx > 0, lx, 1.0), jnp.where(ly > 0, -far, far))
+    p_right = jnp.where(rx > 0, w / 2 - f * ry / jnp.where(rx > 0, rx, 1.0), jnp.where(ry < 0, far, -far))
+    first = jnp.clip(jnp.ceil(p_left - 0.5), 0, w).astype(jnp.int32)
+    last = jnp.clip(jnp.floor(p_right - 0.5), -1, w - 1).astype(jnp.int32)
+    inside = dist2 < radius**2
+    first = jnp.where(inside, 0, first)
+    last = jnp.where(inside, w - 1, last)
+    near = jnp.maximum(jnp.sqrt(dist2) - radius, 0.0)
+    return first, last, near
 
 
 # Largest packed key: "no object on this pixel".
@@ -83,8 +91,11 @@ _NO_HIT = np.int32(2**31 - 1)
 def _materialise(*arrays):
     """The (K,) arrays unchanged, but computed once. XLA's CPU compiler would otherwise
     fuse their arithmetic into the (K, W) pixel loop and redo it for every pixel (4x
-    slower camera); a scatter is never fused into its consumers, and
-    optimization_barrier is dropped before fusion on CPU."""
+    slower camera); a scatter is never fused into its consumers (optimization_barrier
+    is dropped before fusion on CPU). On a GPU recomputing is cheaper than the scatter
+    (measured on an H100: 8.3e7 vs 5.4e7 arena-steps/s), so it applies to CPUs only."""
+    if jax.default_backend() != "cpu":
+        return arrays
     index = jnp.arange(arrays[0].shape[0])
     return tuple(jnp.zeros_like(a).at[index].set(a, unique_indices=True) for a in arrays)
 
@@ -116,12 +127,7 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
                           np.full(r, config.robot_height)]).astype(np.float32)
     label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
                              jnp.zeros(r, jnp.int32)])                           # 0 = grey robot
-    # Into the camera frame (x forward, y left). Written out rather than as sums over
-    # size-2 axes or a 2x2 matmul, which XLA's CPU backend runs as slow library calls.
-    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
-    origin = camera_origin(config, pose)
-    dx, dy = centres[:, 0] - origin[0], centres[:, 1] - origin[1]
-    fwd, left = dx * c + dy * s, dy * c - dx * s                                  # (K,)
+    fwd, left = _camera_frame(config, pose, centres)                             # (K,)
     dist2 = fwd * fwd + left * left
     dist = jnp.sqrt(dist2)
     inside = dist2 < radius**2
@@ -148,40 +154,68 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     return jnp.where(nearest < _NO_HIT, nearest % 4 - 1, -1).astype(jnp.int32)
 
 
-def _prefix_max(x):
-    """Inclusive prefix max along the last axis by doubling (log2(W) fused steps)."""
-    w = x.shape[-1]
-    k = 1
-    while k < w:
-        shifted = jnp.concatenate([jnp.full(x.shape[:-1] + (k,), -1, x.dtype), x[..., :-k]], axis=-1)
-        x = jnp.maximum(x, shifted)
-        k *= 2
-    return x
+def _shift_right(word, s):
+    """Logical right shift of 64-bit masks held as (lo, hi) uint32 words; 0 <= s < 64
+    (a Python int or an int array). JAX keeps 64-bit integers off by default."""
+    lo, hi = word
+    s = jnp.asarray(s, jnp.uint32)
+    big = s >= 32
+    small = jnp.where(big, 0, s)
+    carry = jnp.where(small == 0, 0, hi << jnp.where(small == 0, 1, 32 - small))
+    lo_small = (lo >> small) | carry
+    lo_big = hi >> jnp.where(big, s - 32, 0)
+    return jnp.where(big, lo_big, lo_small), jnp.where(big, 0, hi >> small)
+
+
+def _and(a, b):
+    return a[0] & b[0], a[1] & b[1]
+
+
+def _lowest_bit(word):
+    """Index of the lowest set bit of a (lo, hi) mask (64 where none)."""
+    lo, hi = word
+
+    def ctz(x):
+        return 31 - jax.lax.clz((x & (~x + 1)).astype(jnp.int32)).astype(jnp.int32)
+
+    return jnp.where(lo != 0, ctz(lo), jnp.where(hi != 0, 32 + ctz(hi), 64))
 
 
 def stimuli(row, n_colours: int = 3):
     """Per colour, the largest run of consecutive pixels and its centre pixel.
 
-    row: (..., W) labels (-1 none). Returns (size (..., C) float32 px, centre (..., C)
-    float32 pixel index; the image centre (W-1)/2 where the colour is absent). Ties: the
-    leftmost run. Parallel prefix, no loop over pixels: a run starts where the label
-    changes, a prefix max carries each run's start along it, and the run length at
-    pixel j is j - start + 1.
+    row: (..., W) labels (-1 none), W <= 64. Returns (size (..., C) float32 px, centre
+    (..., C) float32 pixel index; the image centre (W-1)/2 where the colour is absent).
+    Ties: the leftmost run.
+
+    No loop over pixels and no scan: each colour's pixels are packed into a 64-bit mask
+    (bit j = pixel j), y_n = "a run of n ones starts here" is built for n = 1, 2, 4, ...,
+    32 by shifted ANDs, and the longest run is found by binary lifting (add 32, 16, ...,
+    1 while some start survives); the surviving lowest bit is the leftmost longest run.
     """
     row = jnp.asarray(row, jnp.int32)
     w = row.shape[-1]
-    idx = jnp.arange(w, dtype=jnp.int32)
-    previous = jnp.concatenate([jnp.full(row.shape[:-1] + (1,), -2, jnp.int32), row[..., :-1]], axis=-1)
-    start = _prefix_max(jnp.where(row != previous, idx, 0))
-    run = idx - start + 1                                                       # (..., W)
-    # Pack (run, leftmost end) so one max per colour gives the largest run and its end;
-    # base w so any row width fits (a fixed base of 128 broke rows wider than 128 px).
-    packed = run * w + (w - 1 - idx)
+    if w > 64:
+        raise ValueError(f"camera_width={w} is out of range for stimuli: allowed <= 64")
     mask = row[..., None, :] == jnp.arange(n_colours, dtype=jnp.int32)[:, None]  # (..., C, W)
-    best = jnp.max(jnp.where(mask, packed[..., None, :], 0), axis=-1)
-    size = best // w
-    end = w - 1 - best % w
-    centre = jnp.where(size > 0, end - (size - 1) / 2.0, (w - 1) / 2.0)
+    bit = np.arange(w)
+    weight_lo = np.where(bit < 32, np.left_shift(np.uint64(1), np.minimum(bit, 31).astype(np.uint64)), 0).astype(np.uint32)
+    weight_hi = np.where(bit >= 32, np.left_shift(np.uint64(1), np.maximum(bit - 32, 0).astype(np.uint64)), 0).astype(np.uint32)
+    word = (jnp.sum(jnp.where(mask, weight_lo, jnp.uint32(0)), axis=-1, dtype=jnp.uint32),
+            jnp.sum(jnp.where(mask, weight_hi, jnp.uint32(0)), axis=-1, dtype=jnp.uint32))
+    starts = [word]                                   # starts[k]: runs of 2**k ones
+    for k in range(1, 6):
+        starts.append(_and(starts[-1], _shift_right(starts[-1], 2 ** (k - 1))))
+    full = np.uint32((1 << min(w, 32)) - 1), np.uint32((1 << max(w - 32, 0)) - 1)
+    alive = (jnp.full(word[0].shape, full[0], jnp.uint32), jnp.full(word[1].shape, full[1], jnp.uint32))
+    size = jnp.zeros(word[0].shape, jnp.int32)
+    for k in range(5, -1, -1):
+        trial = _and(alive, _shift_right(starts[k], size))
+        ok = (trial[0] != 0) | (trial[1] != 0)
+        alive = (jnp.where(ok, trial[0], alive[0]), jnp.where(ok, trial[1], alive[1]))
+        size = jnp.where(ok, size + 2 ** k, size)
+    first = _lowest_bit(alive)
+    centre = jnp.where(size > 0, first + (size - 1) / 2.0, (w - 1) / 2.0)
     return size.astype(jnp.float32), centre.astype(jnp.float32)
 
 
@@ -191,7 +225,7 @@ def interval_stimuli(config: Config, pose, events_xy, events_colour):
     Same outputs as `stimuli(camera_row(...))`."""
     w = config.camera_width
     radius = jnp.full(events_xy.shape[0], config.event_radius, jnp.float32)
-    first, last, near, _ = _spans(config, pose, events_xy, radius)
+    first, last, near = _spans(config, pose, events_xy, radius)
     count = jnp.maximum(last - first + 1, 0)
     colours = jnp.arange(config.n_colours)[:, None]
     # As in camera_row, a camera inside an event sees nothing of it (near == 0).
@@ -218,14 +252,16 @@ def ir_readings(config: Config, poses):
     interpolation, clamped at its ends). Sensors sit on the body's rim, one ray each, and
     see other robots and the walls, not events."""
     n = poses.shape[0]
-    heads = jnp.asarray(IR_HEADINGS, jnp.float32)
-    angle = poses[:, 2:3] + heads                                               # (R, 8)
-    origin = poses[:, None, :2] + config.robot_radius * jnp.stack(
-        [jnp.cos(angle), jnp.sin(angle)], axis=-1)                              # (R, 8, 2)
-    to_robots = ray_circle_distance(origin, angle, poses[:, :2], config.robot_radius)  # (R,8,R)
+    # Sensor directions: the constant headings rotated by each robot's heading (two
+    # trigonometric calls per robot rather than per sensor).
+    c, s = jnp.cos(poses[:, 2:3]), jnp.sin(poses[:, 2:3])                      # (R, 1)
+    hc, hs = np.cos(IR_HEADINGS).astype(np.float32), np.sin(IR_HEADINGS).astype(np.float32)
+    ux, uy = c * hc - s * hs, s * hc + c * hs                                   # (R, 8)
+    origin = poses[:, None, :2] + config.robot_radius * jnp.stack([ux, uy], axis=-1)  # (R, 8, 2)
+    to_robots = ray_circle_distance(origin, (ux, uy), poses[:, :2], config.robot_radius)  # (R,8,R)
     own = jnp.eye(n, dtype=bool)[:, None, :]
     to_robots = jnp.where(own, jnp.inf, to_robots)
-    to_wall = ray_wall_distance(origin, angle, config.arena_size / 2)
+    to_wall = ray_wall_distance(origin, (ux, uy), config.arena_size / 2)
     dist = jnp.minimum(jnp.min(to_robots, axis=-1), to_wall)
     return lut_reading(dist)
 
