@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -64,6 +65,7 @@ def main() -> None:
           f"{spec.options.particles} particles, {spec.runs} runs/evaluation, re-evaluation "
           f"{spec.options.reevaluate}, {spec.iterations} iterations, {args.horizon:g} s "
           f"episodes ({steps} steps), final {spec.final_runs} runs")
+    load_before = os.getloadavg()
     out = args.out or tempfile.mkdtemp(prefix="bench_pso_")
     t0 = time.perf_counter()
     result = tune.run(spec, out, quiet=True)
@@ -89,7 +91,10 @@ def main() -> None:
         "final_s": result.timings["final_s"], "final_compile_s": final_compile_s,
         "final_arena_steps_per_s": final_steps / final_run_s,
         "compile_events_s": compile_events,
+        "loadavg_before": load_before, "loadavg_after": os.getloadavg(),
     }
+    print(f"load average (1 min) before {load_before[0]:.1f}, after {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} CPUs (other processes share the machine)")
     print(f"wall {wall:.1f} s = compile {compile_s:.1f} s + run {wall - compile_s:.1f} s")
     print(f"iterations: first {it[0]:.2f} s (compile included), steady {steady:.3f} s "
           f"({it_steps / steady:,.0f} arena-steps/s at batch {e * spec.runs}); "
@@ -102,15 +107,21 @@ def main() -> None:
         full_steps = int(FULL["horizon"] / spec.config.dt + 1e-9)
         full_e = 2 * FULL["particles"] if spec.options.reevaluate else FULL["particles"]
         full_iter = full_e * FULL["runs"] * full_steps / res["iteration_arena_steps_per_s"]
-        full_final = (final_cands * FULL["final_runs"] * full_steps
-                      / res["final_arena_steps_per_s"])
+        # the full run's final call: up to archive_size (Pareto) or final_candidates
+        # (weighted) members + the start + the paper's settings, at the iterations' measured
+        # rate (its batch is larger, so on a CPU at least as efficient)
+        members = (spec.options.archive_size if spec.mode == "pareto" else spec.final_candidates)
+        full_cands = members + 1 + len(spec.compare)
+        full_final = (full_cands * FULL["final_runs"] * full_steps
+                      / res["iteration_arena_steps_per_s"])
         est = compile_s + FULL["iterations"] * full_iter + full_final
         res["extrapolated_full_s"] = est
         same = (spec.options.particles, spec.runs) == (FULL["particles"], FULL["runs"])
         print(f"EXTRAPOLATED full run ({FULL['iterations']} iterations, {FULL['horizon']:g} s "
               f"episodes, final {FULL['final_runs']} runs; measured at "
               f"{'the same' if same else 'a SMALLER'} batch size): compile {compile_s:.0f} s + "
-              f"{FULL['iterations']} x {full_iter:.1f} s + final {full_final:.0f} s = {est:.0f} s "
+              f"{FULL['iterations']} x {full_iter:.1f} s + final ({full_cands} settings) "
+              f"{full_final:.0f} s = {est:.0f} s "
               f"({est / 60:.1f} min)")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n")

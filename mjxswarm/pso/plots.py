@@ -14,6 +14,7 @@ import pandas as pd  # noqa: E402
 from .. import io as mio  # noqa: E402
 
 LABELS = {"tasks_per_min": "N/T (tasks/min)", "one_minus_d_per_n": "1 − d/N"}
+SHORT = {"tasks_per_min": "N/T", "one_minus_d_per_n": "(1 − d/N)"}
 
 
 def _save(fig, path: Path) -> None:
@@ -41,7 +42,10 @@ def convergence(conv: pd.DataFrame, best: dict, path) -> None:
     ax.set_xlabel("iteration")
     w = best["objective"]["weights"]
     sc = best["objective"]["scales"]
-    ax.set_ylabel("score = " + " + ".join(f"{w[m]:g}·{LABELS[m]}/{sc[m]:g}" for m in w if w[m]))
+    def term(m):
+        t = SHORT[m] if sc[m] == 1 else f"{SHORT[m]}/{sc[m]:g}"
+        return t if w[m] == 1 else f"{w[m]:g}·{t}"
+    ax.set_ylabel("score = " + " + ".join(term(m) for m in w if w[m]))
     ax.set_title(f"{best['name']} ({best['mode']})")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
