@@ -76,6 +76,8 @@ class Config:
             _check(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1,
                    name, v, "an integer >= 1")
         _check(self.n_colours <= 3, "n_colours", self.n_colours, "1, 2 or 3 (red, green, blue)")
+        _check(self.camera_width <= 63, "camera_width", self.camera_width,
+               "1 to 63 px (sensing.stimuli finds runs in a 64-bit mask, up to 63 long)")
         for name in ("arena_size", "dt", "horizon_s", "robot_radius", "robot_height",
                      "wheel_radius", "axle", "max_wheel_speed", "camera_fov", "camera_z",
                      "event_radius", "event_height", "contact_distance"):

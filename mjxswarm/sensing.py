@@ -184,7 +184,7 @@ def _lowest_bit(word):
 def stimuli(row, n_colours: int = 3):
     """Per colour, the largest run of consecutive pixels and its centre pixel.
 
-    row: (..., W) labels (-1 none), W <= 64. Returns (size (..., C) float32 px, centre
+    row: (..., W) labels (-1 none), W <= 63. Returns (size (..., C) float32 px, centre
     (..., C) float32 pixel index; the image centre (W-1)/2 where the colour is absent).
     Ties: the leftmost run.
 
@@ -195,8 +195,9 @@ def stimuli(row, n_colours: int = 3):
     """
     row = jnp.asarray(row, jnp.int32)
     w = row.shape[-1]
-    if w > 64:
-        raise ValueError(f"camera_width={w} is out of range for stimuli: allowed <= 64")
+    # Lifting by 32 + 16 + ... + 1 reaches runs of 63 at most: a full 64-px row read 63.
+    if w > 63:
+        raise ValueError(f"camera_width={w} is out of range for stimuli: allowed <= 63")
     mask = row[..., None, :] == jnp.arange(n_colours, dtype=jnp.int32)[:, None]  # (..., C, W)
     bit = np.arange(w)
     weight_lo = np.where(bit < 32, np.left_shift(np.uint64(1), np.minimum(bit, 31).astype(np.uint64)), 0).astype(np.uint32)

@@ -200,11 +200,24 @@ def test_stimuli_batched_rows():
     assert size[:, 0].tolist() == [4, 20] and centre[:, 0].tolist() == [1.5, 19.5]
 
 
-def test_stimuli_wide_camera():
-    # a camera wider than 128 px must still give the right run and centre
-    size, centre = stim(_hand_row([(0, 150, 190), (1, 10, 20)], w=200))
-    assert size.tolist() == [40, 10, 0]
-    assert centre.tolist() == [169.5, 14.5, 99.5]
+def test_stimuli_widest_row_across_word_boundary():
+    # the widest row allowed (63 px): runs crossing pixel 32 and reaching the last pixel
+    size, centre = stim(_hand_row([(2, 31, 33), (0, 20, 45), (1, 50, 63), (2, 0, 1)], w=63))
+    # colour 2's pixels 31..32 are overwritten by colour 0's run: only pixel 0 remains
+    assert size.tolist() == [25, 13, 1]
+    assert centre.tolist() == [32.0, 56.0, 0.0]
+    size, centre = stim(np.zeros(63, np.int32))
+    assert size[0] == 63 and centre[0] == 31.0
+    for start, stop in [(0, 40), (30, 63), (31, 33), (33, 63)]:
+        size, centre = stim(_hand_row([(1, start, stop)], w=63))
+        assert size[1] == stop - start and centre[1] == (start + stop - 1) / 2
+
+
+def test_too_wide_camera_is_refused_when_configured():
+    with pytest.raises(ValueError, match="camera_width=64"):
+        Config(camera_width=64)
+    with pytest.raises(ValueError, match="camera_width"):
+        stim(np.zeros(64, np.int32))
 
 
 # --- interval mode ------------------------------------------------------------------

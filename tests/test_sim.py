@@ -160,14 +160,26 @@ def test_fsm_rules_hold_along_a_run(default_runs):
 
 
 def test_threshold_far_above_any_stimulus_processes_nothing():
-    for run in range(3):
+    """Nobody leaves S1 or moves. Events can still appear under a parked robot (respawn
+    is uniform, contact is by distance) and get processed there: every task must be such
+    an event, and runs without one process nothing."""
+    empty = 0
+    for run in range(4):
         r = mjxswarm.rollout(DEFAULT, Params(theta=1000.0), mjxswarm.run_key(0, 0, run))
-        assert np.all(np.asarray(r.trajectory.fsm) == S1)       # nobody ever leaves search
+        tr = r.trajectory
+        assert np.all(np.asarray(tr.fsm) == S1)                  # nobody ever leaves search
         assert r.metrics["distance_m"] == 0.0                    # spinning on the spot
-        # Events can still appear under a parked robot (respawn is uniform, contact is
-        # by distance) and be processed there; none does in these runs.
-        assert r.metrics["tasks"] == 0
-        assert r.metrics["one_minus_d_per_n"] == 1.0             # N = 0 counts as N = 1
+        xy = np.asarray(r.initial.pose)[:, :2]
+        d = np.linalg.norm(np.asarray(tr.events_xy)[:, :, None] - xy[None, None], axis=-1)
+        under = np.any(d < DEFAULT.contact_distance, axis=-1)   # (T, M) event under a robot
+        steps_under = under.sum()
+        # each task needs 50 steps of contact
+        assert r.metrics["tasks"] <= steps_under // 50
+        if steps_under == 0:
+            empty += 1
+            assert r.metrics["tasks"] == 0
+            assert r.metrics["one_minus_d_per_n"] == 1.0         # N = 0 counts as N = 1
+    assert empty >= 1
 
 
 def test_metrics_with_no_task_count_n_as_one():
