@@ -204,3 +204,15 @@ def test_log_scale_reaches_infinity():
     assert np.isinf(d.encode(np.inf) and d.decode(d.encode(np.inf)))
     inv = Dimension("steepness", 5.0, float("inf"), "inverse")
     assert inv.box == (0.0, 0.2) and np.isinf(inv.decode(0.0)) and inv.decode(0.1) == 10.0
+
+
+def test_final_chunks_equal_one_simulate_call():
+    """The final re-evaluation reuses the iterations' compiled batch size: same table."""
+    from mjxswarm import presets, simulate
+    # the TINY config with 3 x 4 runs: the batch of 12 the CLI tests already compiled
+    cfg = presets.get("fig5b").config.replace(horizon_s=10.0, n_events=3)
+    params = presets.batch(["fig5b", "fig9a", "fig3c"])
+    ids = np.full(3, 77)
+    one = simulate(cfg, params, runs=4, seed=2, settings=ids, labels=["a", "b", "c"])
+    chunked = tune.simulate_in_chunks(cfg, params, 4, 2, ids, ["a", "b", "c"], chunk=5)
+    pd.testing.assert_frame_equal(one, chunked)
