@@ -217,3 +217,18 @@ def test_cli_prints_table_and_where_outputs_went(tiny, tmp_path):
     assert "chunk" in r.stderr                          # the progress bar
     q = _cli([f, "--out", tmp_path, "--runs", "2", "--quiet"], env=env)
     assert q.returncode == 0 and q.stdout == "" and "chunk" not in q.stderr
+
+
+def test_resume_without_a_plan_never_reuses_unknown_chunks(tiny, tmp_path):
+    """Chunk files with no plan.json (say, copied in by hand) belong to no known sweep: a
+    --resume starts over rather than mixing them in."""
+    import shutil
+    d, f, s, _, _ = tiny
+    target = tmp_path / "tiny" / "chunks"
+    shutil.copytree(d / "five" / "tiny" / "chunks", target)
+    (target / "plan.json").unlink()
+    other = sweep.loads(TINY.replace("theta = 8", "theta = 9"), f)
+    m = sweep.run(other, tmp_path, chunk_size=3, resume=True, quiet=True)
+    assert m["execution"]["chunks_run"] == 5 and m["execution"]["chunks_resumed"] == 0
+    runs = pd.read_parquet(tmp_path / "tiny" / "runs.parquet")
+    assert (runs[runs.label == "b"].theta == 9).all()
