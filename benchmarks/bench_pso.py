@@ -1,7 +1,8 @@
 """Benchmark of a realistic PSO tuning run (issue 5, Speed): 5 parameters (pso_public.toml:
 θ, n, δθ, α, β), 20 particles, 40 runs per evaluation with re-evaluation (2 x 20 x 40 =
 1600 episodes per iteration, one batched simulate call), 30 iterations, 180 s episodes,
-then the final re-evaluation (archive + start + the paper's 4 settings, 200 runs each).
+then the final re-evaluation (archive + start + the paper's 4 settings, 200 runs each,
+in chunks of the iterations' batch of 1600 so the simulator compiles once).
 
 Prints wall time split into compile (XLA tracing + lowering + backend compile, summed
 from jax.monitoring events) and run (the rest), the steady per-iteration time and
@@ -107,13 +108,15 @@ def main() -> None:
         full_steps = int(FULL["horizon"] / spec.config.dt + 1e-9)
         full_e = 2 * FULL["particles"] if spec.options.reevaluate else FULL["particles"]
         full_iter = full_e * FULL["runs"] * full_steps / res["iteration_arena_steps_per_s"]
-        # the full run's final call: up to archive_size (Pareto) or final_candidates
-        # (weighted) members + the start + the paper's settings, at the iterations' measured
-        # rate (its batch is larger, so on a CPU at least as efficient)
+        # the full run's final re-evaluation: up to archive_size (Pareto) or
+        # final_candidates (weighted) members + the start + the paper's settings, at the
+        # iterations' measured rate ...
         members = (spec.options.archive_size if spec.mode == "pareto" else spec.final_candidates)
         full_cands = members + 1 + len(spec.compare)
-        full_final = (full_cands * FULL["final_runs"] * full_steps
-                      / res["iteration_arena_steps_per_s"])
+        # ... in chunks of the iteration batch (tune.simulate_in_chunks), the last padded
+        chunk = full_e * FULL["runs"]
+        episodes = -(-full_cands * FULL["final_runs"] // chunk) * chunk
+        full_final = episodes * full_steps / res["iteration_arena_steps_per_s"]
         est = compile_s + FULL["iterations"] * full_iter + full_final
         res["extrapolated_full_s"] = est
         same = (spec.options.particles, spec.runs) == (FULL["particles"], FULL["runs"])
