@@ -281,7 +281,9 @@ def resolve_file(arg: str | None) -> Path:
     d = sweeps_dir()
     if d is not None and (d / f"{arg}.toml").is_file():
         return d / f"{arg}.toml"
-    return p
+    known = sorted(f.stem for f in d.glob("*.toml")) if d is not None else []
+    raise SpecError("file not found" + (f"; the sweeps in {d} are: {', '.join(known)}"
+                                        if known else ""), file=arg)
 
 
 # ---- chunking -----------------------------------------------------------------------
