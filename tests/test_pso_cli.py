@@ -21,8 +21,10 @@ REPO = Path(__file__).resolve().parents[1]
 # 3 particles x 2 runs: the simulator compiles in seconds and each iteration is ~0.1 s.
 TINY = """
 name = "{name}"
-preset = "{preset}"
 strategy = "{strategy}"
+
+[base]
+preset = "{preset}"
 
 [config]
 horizon_s = 10.0
@@ -164,8 +166,11 @@ def test_resume_refuses_changed_file(tmp_path, weighted_run, capsys):
     (("[pso]", "[pso]\nparticle = 3"), r"tiny.toml:\d+: pso.particle: unknown key 'particle'; valid keys here: particles"),
     (('[search.theta]', '[search.thetta]'), r"tiny.toml:\d+: search.thetta: unknown key 'thetta'; valid keys here: theta, steepness"),
     (('upper = 10.0', 'upper = "ten"'), r"tiny.toml:\d+: search.theta.upper = 'ten' has the wrong type"),
-    (('strategy = "private_adaptive"', 'strategy = "privat"'), r"tiny.toml:4: strategy = 'privat' is not allowed: choose one of private_fixed"),
-    (('preset = "fig5b"', 'preset = "fig99"'), r"tiny.toml:3: preset = 'fig99' is not allowed"),
+    (('strategy = "private_adaptive"', 'strategy = "privat"'), r"tiny.toml:3: strategy = 'privat' is not allowed: choose one of private_fixed"),
+    (('preset = "fig5b"', 'preset = "fig99"'), r"tiny.toml:6: base.preset = 'fig99' is not allowed"),
+    (('preset = "fig5b"', 'preset = "fig9a"'), r"tiny.toml:6: base.preset: alpha = 1.0 in the base setting contradicts strategy 'private_adaptive'"),
+    (('preset = "fig5b"', 'preset = "fig5b"\nthetta = 2'), r"tiny.toml:7: base.thetta: unknown key 'thetta'; valid keys here: preset, theta"),
+    (('preset = "fig5b"', 'preset = "fig5b"\nbeta = -2'), r"tiny.toml:7: base.beta: beta=-2.0 is out of range"),
     (('lower = 0.001', 'lower = 0.0'), r"tiny.toml:\d+: search.delta_theta.*lower=0.0 is out of range for delta_theta: allowed > 0 on the log scale"),
     (('inf_above = 300.0', ''), r"search.steepness.*inf_above=None.*needed on the log scale with upper = inf"),
     (('[search.theta]', '[search.alpha]\nlower = 0.0\nupper = 1.0\n[search.theta]'), r"search.alpha: is not searched by strategy 'private_adaptive'"),

@@ -210,6 +210,11 @@ def _describe_values(spec, values) -> str:
 
 # ---- final selection ----------------------------------------------------------------
 
+def start_label(spec: TuneSpec) -> str:
+    """Label of the base setting in the final re-evaluation: "preset:<name>" or "base"."""
+    return f"preset:{spec.preset}" if spec.preset else "base"
+
+
 def _candidates(spec: TuneSpec, state) -> list[tuple[str, np.ndarray, dict]]:
     """(label, searched values (D,), PSO estimate) of the swarm's candidates."""
     out, seen = [], set()
@@ -258,7 +263,7 @@ def final_selection(spec: TuneSpec, state, rows_per_iteration: int) -> dict:
         settings.append(spec.space.params(values[None])[0])
         kinds.append("pso")
         estimates.append(est)
-    labels.append(f"preset:{spec.preset}")
+    labels.append(start_label(spec))
     settings.append(spec.space.base)
     kinds.append("start")
     estimates.append({})
@@ -338,7 +343,7 @@ def final_selection(spec: TuneSpec, state, rows_per_iteration: int) -> dict:
         "chosen": entry(chosen),
         "paper_best": entry(paper_best),
         "chosen_minus_paper_best": diff,
-        "start": entry(f"preset:{spec.preset}"),
+        "start": entry(start_label(spec)),
         "paper_settings": [entry(l) for l in paper],
         "candidates": [entry(l) for l in own],
     }

@@ -4,12 +4,14 @@ Schema (docs/pso.md has the long form):
 
     name = "pso_private_adaptive"      # optional, default: the file's stem; output DIR/<name>/
     description = "..."                # optional
-    preset = "fig5b"                   # base setting: every field not searched comes from it
     strategy = "private_adaptive"      # private_fixed | private_adaptive | private_specialised | public
     compare = ["fig5a", "fig5b"]       # optional; default: the strategy's figure of the paper
 
     [config]   # optional Config overrides (structure: horizon_s, n_events, backend, ...)
-    [params]   # optional fixed Params overrides of the preset (e.g. theta_up = 1.0)
+
+    [base]     # the starting setting, as in sweep files: every field not searched comes from it
+    preset = "fig5b"                   # optional preset; then Params fields override it
+    theta_up = 1.0
 
     [search.theta]                     # one table per searched Params field
     lower = 2.0
@@ -60,8 +62,9 @@ STRATEGIES = {
     "public": dict(fields=("delta_theta", "alpha", "beta"), figure="fig9_10"),
 }
 
-TOP_KEYS = ("name", "description", "preset", "strategy", "compare", "config", "params",
-            "search", "objective", "pso")
+TOP_KEYS = ("name", "description", "strategy", "compare", "config", "base", "search",
+            "objective", "pso")
+BASE_KEYS = ("preset",) + PARAM_NAMES
 SEARCH_KEYS = ("lower", "upper", "scale", "inf_above")
 OBJECTIVE_KEYS = ("mode", "weights", "scales")
 RUN_KEYS = ("particles", "iterations", "runs", "final_runs", "final_candidates", "seed",
@@ -78,7 +81,7 @@ class TuneSpec:
     description: str
     path: str | None
     text: str
-    preset: str
+    preset: str | None
     strategy: str
     compare: tuple[str, ...]
     config: Config
@@ -133,13 +136,16 @@ def _number_or_inf(spec: Spec, keys, default=None) -> float:
 
 def from_spec(spec: Spec) -> TuneSpec:
     """Check a parsed file and build the TuneSpec; raises a located SpecError."""
-    top = spec.check_keys((), TOP_KEYS, required=("preset", "strategy", "search"))
+    top = spec.check_keys((), TOP_KEYS, required=("strategy", "base", "search"))
     path = spec.path
     name = spec.value(("name",), "str", default=path.stem if path else "pso")
     if not name or any(c in name for c in "/\\") or name in (".", ".."):
         raise spec.error(("name",), f"= {name!r} is not allowed: a folder name without slashes")
     description = spec.value(("description",), "str", default="")
-    preset = spec.value(("preset",), "str", choices=presets.NAMES)
+    spec.value(("base",), "table")
+    fixed = dict(spec.check_keys(("base",), BASE_KEYS))
+    preset = spec.value(("base", "preset"), "str", default=None, choices=presets.NAMES)
+    fixed.pop("preset", None)
     strategy = spec.value(("strategy",), "str", choices=tuple(STRATEGIES))
     figure = STRATEGIES[strategy]["figure"]
     compare = spec.value(("compare",), "list", default=list(presets.FIGURES[figure]))
@@ -153,14 +159,11 @@ def from_spec(spec: Spec) -> TuneSpec:
     overrides = spec.value(("config",), "table", default={})
     spec.check_keys(("config",), CONFIG_KEYS) if overrides else None
     with spec.converting(("config",), CONFIG_KEYS):
-        config = presets.get(preset).config.replace(**overrides)
+        config = (presets.get(preset).config if preset else Config()).replace(**overrides)
 
-    # base setting
-    fixed = spec.value(("params",), "table", default={})
-    if fixed:
-        spec.check_keys(("params",), PARAM_NAMES)
-    with spec.converting(("params",), PARAM_NAMES):
-        base = presets.get(preset).params.replace(**fixed)
+    # base setting: the preset (or the Params defaults), then the table's values
+    with spec.converting(("base",), PARAM_NAMES):
+        base = presets.get(preset).params.replace(**fixed) if preset else Params(**fixed)
 
     # search space
     search = spec.value(("search",), "table")
@@ -197,7 +200,7 @@ def from_spec(spec: Spec) -> TuneSpec:
     for field in _STRATEGY_FIELDS:
         if field not in STRATEGIES[strategy]["fields"] and field not in searched:
             if float(getattr(base, field)) != 0.0:
-                where = ("params", field) if field in fixed else ("preset",)
+                where = ("base", field) if field in fixed else ("base", "preset")
                 raise spec.error(where, f"{field} = {float(getattr(base, field))} in the base "
                                  f"setting contradicts strategy {strategy!r} (which keeps it 0)")
     space = Space(tuple(dims), base)
