@@ -1,0 +1,57 @@
+"""notebooks/paper_figures.ipynb, executed as a researcher would open it with no results yet:
+it must run the sweep itself (quick mode: 3 runs x 10 s), draw every figure pair and print
+the paper's claims beside checks computed from the runs it wrote."""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import nbformat
+import pandas as pd
+from nbclient import NotebookClient
+
+from mjxswarm import presets
+
+NOTEBOOK = Path(__file__).resolve().parent.parent / "notebooks" / "paper_figures.ipynb"
+CHECK = re.compile(r"ours: N/T\((\d[a-f])\) = (\S+) > N/T\((\d[a-f])\) = (\S+): (True|False)")
+
+
+def _text(cell) -> str:
+    return "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
+
+
+def test_stored_without_outputs():
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert code and all(not c.outputs and c.execution_count is None for c in code)
+
+
+def test_notebook_runs_sweep_and_draws_every_figure(tmp_path, monkeypatch):
+    results = tmp_path / "paper"
+    monkeypatch.setenv("MJXSWARM_NOTEBOOK_QUICK", "1")
+    monkeypatch.setenv("MJXSWARM_RESULTS", str(results))
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    NotebookClient(nb, timeout=300, kernel_name="python3",
+                   resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
+
+    assert not [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
+                if o.output_type == "error"]
+    runs = pd.read_parquet(results / "runs.parquet")        # the sweep it ran
+    assert len(runs) == len(presets.NAMES) * 3
+    means = runs.groupby("label")["tasks_per_min"].mean()   # labels "3a" ... "9d"
+    checked = 0
+    for figure in presets.FIGURES:
+        cell, = [c for c in nb.cells if c.source == f'show("{figure}")']
+        assert any("image/png" in o.get("data", {}) for o in cell.outputs), figure
+        text = _text(cell)
+        assert text.count("Paper: ") >= 2 and "ours: " in text and "not checkable" not in text
+        # checks are computed from these runs: values are the runs' means, verdicts follow
+        for a, x, b, y, verdict in CHECK.findall(text):
+            assert abs(float(x) - means[a]) <= 5e-3 * max(1, abs(means[a])), (a, x)
+            assert abs(float(y) - means[b]) <= 5e-3 * max(1, abs(means[b])), (b, y)
+            if abs(means[a] - means[b]) > 1e-9:                  # ties: rounding decides
+                assert verdict == str(means[a] > means[b])
+            checked += 1
+    assert checked >= 10
