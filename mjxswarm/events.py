@@ -7,16 +7,32 @@ import jax.numpy as jnp
 from .config import Config
 
 
-def spawn(config: Config, key, shape=()):
-    """Uniform positions (..., 2) inside the arena and uniform colours (...)."""
-    # One draw of 3 words per event (x, y, colour): this runs every step for every event.
-    bits = jax.random.bits(key, shape + (3,), jnp.uint32)
+# Candidate positions drawn per new event; the first one clear of every robot is used.
+SPAWN_CANDIDATES = 4
+
+
+def spawn(config: Config, key, robots_xy, shape=()):
+    """Uniform positions (..., 2) inside the arena, clear of robots, and uniform colours (...).
+
+    A new event never appears within contact distance of a robot (our choice: it would be
+    processed by a robot that never chose it). Rejection sampling without a loop:
+    SPAWN_CANDIDATES independent candidates, the first clear one is taken, which is
+    exactly uniform on the free area; all are blocked with probability about 0.02^4 for
+    the default arena (then the first is taken). Each candidate costs one 32-bit word
+    (16 bits per coordinate: 24 um steps), the colour one more. robots_xy (R, 2).
+    """
+    bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
     half = config.arena_size / 2 - config.event_radius
-    # 24 high bits -> uniform in [0, 1), as jax.random.uniform does with the mantissa.
-    unit = (bits[..., :2] >> 8).astype(jnp.float32) * (1.0 / (1 << 24))
-    xy = (2.0 * unit - 1.0) * half
+    cand = bits[..., :SPAWN_CANDIDATES]
+    unit = jnp.stack([(cand >> 16), (cand & 0xFFFF)], axis=-1).astype(jnp.float32)
+    xy = ((unit + 0.5) * (2.0 / 65536.0) - 1.0) * half                         # (..., K, 2)
+    d2 = ((xy[..., None, 0] - robots_xy[:, 0]) ** 2
+          + (xy[..., None, 1] - robots_xy[:, 1]) ** 2)                         # (..., K, R)
+    clear = jnp.all(d2 >= config.contact_distance**2, axis=-1)                 # (..., K)
+    pick = jnp.argmax(clear, axis=-1)                                          # first clear, else 0
+    xy = jnp.take_along_axis(xy, pick[..., None, None], axis=-2)[..., 0, :]
     # Modulo bias of 2^32 mod C is below 1e-9 for C <= 3.
-    colour = (bits[..., 2] % config.n_colours).astype(jnp.int32)
+    colour = (bits[..., SPAWN_CANDIDATES] % config.n_colours).astype(jnp.int32)
     return xy, colour
 
 
@@ -25,7 +41,8 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
 
     An event loses `work_per_step` in each step with at least one robot in contact (more
     robots are not faster). A finished event is credited to the nearest robot in contact
-    and respawns at a uniform position with a uniform colour and full work.
+    and respawns at a uniform position clear of the robots, with a uniform colour and
+    full work.
     positions (R, 2). Returns (events_xy, events_colour, events_work, processed (R, C)
     counts credited this step, completed () count).
     """
@@ -40,7 +57,7 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     colour_1h = events_colour[:, None] == jnp.arange(config.n_colours)            # (M, C)
     # A broadcast sum, not an integer matmul (slow on GPU).
     processed = jnp.sum(credit[:, :, None] & colour_1h[None], axis=1, dtype=jnp.int32)  # (R, C)
-    new_xy, new_colour = spawn(config, key, events_colour.shape)
+    new_xy, new_colour = spawn(config, key, positions, events_colour.shape)
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)

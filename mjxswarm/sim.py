@@ -28,7 +28,7 @@ def reset(config: Config, params: Params, key) -> SimState:
     xy = corner + margin + jax.random.uniform(k_jitter, (config.n_robots, 2)) * (cell - 2 * margin)
     heading = jax.random.uniform(k_heading, (config.n_robots,), minval=-jnp.pi, maxval=jnp.pi)
     pose = jnp.concatenate([xy, heading[:, None]], axis=-1).astype(jnp.float32)
-    ev_xy, ev_colour = events.spawn(config, k_events, (config.n_events,))
+    ev_xy, ev_colour = events.spawn(config, k_events, xy, (config.n_events,))
     r, c = config.n_robots, config.n_colours
     return SimState(
         pose=pose,

@@ -87,7 +87,8 @@ def test_contact_can_move_between_robots_without_losing_work():
 
 
 def test_respawn_is_uniform_in_position_and_colour():
-    xy, colour = events.spawn(CFG, jax.random.PRNGKey(3), (30000,))
+    far = jnp.array([[10.0, 10.0]])                      # no robot in the arena
+    xy, colour = events.spawn(CFG, jax.random.PRNGKey(3), far, (30000,))
     xy, colour = np.asarray(xy), np.asarray(colour)
     half = CFG.arena_size / 2 - CFG.event_radius
     assert np.all(np.abs(xy) <= half)
@@ -96,3 +97,15 @@ def test_respawn_is_uniform_in_position_and_colour():
     quad = (xy[:, 0] > 0) * 2 + (xy[:, 1] > 0)
     np.testing.assert_allclose(np.bincount(quad) / len(quad), 0.25, atol=0.015)
     assert xy.min() < -0.95 * half and xy.max() > 0.95 * half
+
+
+def test_respawn_never_lands_in_contact_with_a_robot():
+    """A new event is never placed where a robot would process it without choosing it;
+    the free area is still covered uniformly."""
+    robots = jnp.array([[0.0, 0.0], [0.3, -0.2], [-0.5, 0.5]])
+    xy, _ = events.spawn(CFG, jax.random.PRNGKey(5), robots, (50000,))
+    xy = np.asarray(xy)
+    d = np.linalg.norm(xy[:, None, :] - np.asarray(robots)[None], axis=-1)
+    assert d.min() >= CFG.contact_distance
+    # just outside the contact discs events still appear (no wider exclusion)
+    assert np.sum(d.min(axis=1) < CFG.contact_distance + 0.02) > 0

@@ -139,10 +139,12 @@ def test_fsm_rules_hold_along_a_run(default_runs):
         # the state that drove step t+1 follows from step t
         for k in range(5):
             f = fsm[:, k]
-            # S3 lasts exactly process_steps steps (full stretches, not cut by the horizon)
+            # S3 lasts exactly process_steps steps (full stretches, not cut by the horizon);
+            # a robot that ends S3 with another task already in reach goes from S1 straight
+            # back to S3 within one step, so stretches are whole multiples of it
             edges = np.flatnonzero(np.diff(np.r_[0, (f == S3).astype(int), 0]))
             lengths = edges[1::2] - edges[0::2]
-            assert np.all(lengths[:-1] == int(p.process_steps))
+            assert np.all(lengths[:-1] % int(p.process_steps) == 0)
             assert lengths[-1] <= int(p.process_steps)
             # entering S3: the camera stimulus of the chosen colour exceeded the perform threshold
             enter = np.flatnonzero((f[1:] == S3) & (f[:-1] != S3)) + 1
@@ -160,26 +162,13 @@ def test_fsm_rules_hold_along_a_run(default_runs):
 
 
 def test_threshold_far_above_any_stimulus_processes_nothing():
-    """Nobody leaves S1 or moves. Events can still appear under a parked robot (respawn
-    is uniform, contact is by distance) and get processed there: every task must be such
-    an event, and runs without one process nothing."""
-    empty = 0
-    for run in range(4):
-        r = mjxswarm.rollout(DEFAULT, Params(theta=1000.0), mjxswarm.run_key(0, 0, run))
-        tr = r.trajectory
-        assert np.all(np.asarray(tr.fsm) == S1)                  # nobody ever leaves search
-        assert r.metrics["distance_m"] == 0.0                    # spinning on the spot
-        xy = np.asarray(r.initial.pose)[:, :2]
-        d = np.linalg.norm(np.asarray(tr.events_xy)[:, :, None] - xy[None, None], axis=-1)
-        under = np.any(d < DEFAULT.contact_distance, axis=-1)   # (T, M) event under a robot
-        steps_under = under.sum()
-        # each task needs 50 steps of contact
-        assert r.metrics["tasks"] <= steps_under // 50
-        if steps_under == 0:
-            empty += 1
-            assert r.metrics["tasks"] == 0
-            assert r.metrics["one_minus_d_per_n"] == 1.0         # N = 0 counts as N = 1
-    assert empty >= 1
+    """Nobody leaves S1 or moves, and no event appears under a robot (respawn avoids
+    them), so nothing is processed in any run."""
+    df = mjxswarm.simulate(DEFAULT, Params(theta=1000.0), runs=40, seed=0)
+    assert (df["tasks"] == 0).all()
+    assert (df["distance_m"] == 0.0).all()                   # spinning on the spot
+    assert (df["frac_s1"] == 1.0).all()
+    assert (df["one_minus_d_per_n"] == 1.0).all()            # N = 0 counts as N = 1
 
 
 def test_metrics_with_no_task_count_n_as_one():
