@@ -26,7 +26,7 @@ VARIANTS = {
     "default": {},
     "iterations=2": dict(iterations=2),
     "iterations=4": dict(iterations=4),
-    "ls_iterations=1": dict(ls_iterations=1),
+    "ls_iterations=4": dict(ls_iterations=4),
     "ls_iterations=8": dict(ls_iterations=8),
     "warmstart off": dict(warmstart=False),
     "cylinder collision": dict(collision="cylinder"),

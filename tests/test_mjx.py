@@ -50,6 +50,15 @@ def test_init_rejects_wrong_pose_shape():
         P.Tuning(iterations=0)
 
 
+def test_same_config_traced_twice():
+    """The cached model is built outside any trace: a second compilation of the same
+    Config (another batch size) must not meet a leaked tracer."""
+    c = Config(backend="mjx", n_robots=2, n_events=3, horizon_s=0.32)
+    for runs in (1, 2):
+        df = mjxswarm.simulate(c, Params(), runs=runs, seed=0)
+        assert len(df) == runs and np.all(np.isfinite(df.distance_m))
+
+
 def test_free_robots_follow_the_planar_arc():
     """Away from walls and each other, MJX robots drive the same arcs as the exact planar
     integration: within 1 mm and 1 mrad after 1 s of changing wheel commands."""

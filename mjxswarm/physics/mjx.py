@@ -64,7 +64,7 @@ class Tuning:
     """
 
     iterations: int = 1
-    ls_iterations: int = 4
+    ls_iterations: int = 1
     warmstart: bool = True
     collision: str = "sphere"
     solref: tuple = (0.016, 1.0)
@@ -161,13 +161,17 @@ def mj_model(config: Config, tuning: Tuning = TUNING, events: bool = True):
 def mjx_model(config: Config, tuning: Tuning = TUNING):
     """The physics `mjx.Model` (pure-JAX implementation; cached per Config and Tuning)."""
     from mujoco import mjx
-    return mjx.put_model(mj_model(config, tuning, tuning.events), impl="jax")
+    # Concrete arrays even when first asked for inside a jit trace: a cached tracer
+    # would leak into the next trace.
+    with jax.ensure_compile_time_eval():
+        return mjx.put_model(mj_model(config, tuning, tuning.events), impl="jax")
 
 
 @functools.lru_cache(maxsize=32)
 def _data0(config: Config, tuning: Tuning = TUNING):
     from mujoco import mjx
-    return mjx.make_data(mjx_model(config, tuning))
+    with jax.ensure_compile_time_eval():
+        return mjx.make_data(mjx_model(config, tuning))
 
 
 def init(config: Config, pose, tuning: Tuning = TUNING) -> MjxPhysics:
