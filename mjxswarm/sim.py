@@ -217,7 +217,7 @@ def evaluate(config: Config, params: Params, keys, devices: int | None = None) -
         raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
     params, keys = _place(params, keys, _n_devices(devices))
     out = _evaluate(config, params, keys)
-    return {k: np.asarray(v)[:b] for k, v in out.items()}
+    return {k: np.asarray(out[k])[:b] for k in metrics.metric_names(config)}
 
 
 def compile_evaluate(config: Config, batch: int, devices: int | None = None):
