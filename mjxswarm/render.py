@@ -6,8 +6,8 @@ simulates) with `mujoco.Renderer` offscreen, for a `SimState` of either backend:
 poses go into qpos, events into the mocap bodies and their materials. Headless use needs
 an OpenGL backend chosen before mujoco is imported: `MUJOCO_GL=egl` (GPU) or
 `MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa` (software; Debian: `apt-get install
-libosmesa6`). Importing this module first picks one of them itself when neither
-MUJOCO_GL nor DISPLAY is set. `episode_video` needs no OpenGL: it draws 2-D frames with
+libosmesa6`). When neither MUJOCO_GL nor DISPLAY is set, mjxswarm picks one of them
+itself before its first import of mujoco (`mjxswarm._gl`), if its library is installed. `episode_video` needs no OpenGL: it draws 2-D frames with
 Pillow.
 
 Materials (models/arena.xml): events have emission 1 and no specular, so their pixels
@@ -18,34 +18,19 @@ rule of the reference controller. No multisampling: a pixel is its centre's samp
 from __future__ import annotations
 
 import atexit
-import ctypes.util
 import functools
 import math
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from . import _gl
 from .config import Config
 
 
-def _default_gl() -> None:
-    """Choose a headless OpenGL backend when the user chose none and mujoco is not yet
-    imported (it reads MUJOCO_GL once, at import): OSMesa, else EGL, and only if its
-    library is installed, since mujoco fails to import with a backend it cannot load."""
-    if "mujoco" in sys.modules or os.environ.get("MUJOCO_GL") or os.environ.get("DISPLAY"):
-        return
-    for backend, lib in (("osmesa", "OSMesa"), ("egl", "EGL")):
-        if ctypes.util.find_library(lib):
-            os.environ["MUJOCO_GL"] = backend
-            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
-            return
-
-
-_default_gl()
+_gl.default_gl()
 
 COLOUR_THRESHOLD = 250  # a channel >= this labels the pixel with that colour
 _EVENT_MATERIALS = ("event_red", "event_green", "event_blue")
@@ -57,7 +42,7 @@ class _Scene:
     physics backend's cached model."""
 
     def __init__(self, config: Config):
-        import mujoco
+        mujoco = _gl.import_mujoco()
         from .physics.mjx import mjcf
         self.mujoco = mujoco
         self.model = mujoco.MjModel.from_xml_string(mjcf(config, events=True))

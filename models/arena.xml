@@ -21,9 +21,10 @@
   <visual>
     <!-- offsamples=0: no multisampling, so every pixel is one crisp sample at its centre,
          as in the analytic camera. znear/zfar are in units of the model extent, fixed
-         below to the arena size: the near plane at 1.6 mm clips nothing a camera sees. -->
+         below to the arena size: the near plane at 0.16 mm clips nothing a camera sees
+         (at 1.6 mm it clipped events grazed from 1-2 mm away). -->
     <quality offsamples="0"/>
-    <map znear="0.001" zfar="5"/>
+    <map znear="0.0001" zfar="5"/>
     <global offwidth="1024" offheight="1024"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.4 0.4 0.4" specular="0 0 0"/>
   </visual>

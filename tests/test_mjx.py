@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 import mjxswarm
+import mjxswarm._gl
 from mjxswarm import Config, Params, presets
 from mjxswarm.compare import agreement
 from mjxswarm.physics import backend, planar
 from mjxswarm.physics import mjx as P
 
+mjxswarm._gl.default_gl()  # before the first import of mujoco, as the package itself does
 pytest.importorskip("mujoco.mjx")
 
 MJX = Config(backend="mjx")

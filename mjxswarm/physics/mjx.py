@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _gl
 from ..config import Config
 from ..controller import twist
 
@@ -153,13 +154,14 @@ def mjcf(config: Config, tuning: Tuning = TUNING, *, events: bool = True) -> str
 @functools.lru_cache(maxsize=32)
 def mj_model(config: Config, tuning: Tuning = TUNING, events: bool = True):
     """The compiled `mujoco.MjModel` (cached per Config and Tuning)."""
-    import mujoco
+    mujoco = _gl.import_mujoco()
     return mujoco.MjModel.from_xml_string(mjcf(config, tuning, events=events))
 
 
 @functools.lru_cache(maxsize=32)
 def mjx_model(config: Config, tuning: Tuning = TUNING):
     """The physics `mjx.Model` (pure-JAX implementation; cached per Config and Tuning)."""
+    _gl.default_gl()
     from mujoco import mjx
     # Concrete arrays even when first asked for inside a jit trace: a cached tracer
     # would leak into the next trace.
@@ -169,6 +171,7 @@ def mjx_model(config: Config, tuning: Tuning = TUNING):
 
 @functools.lru_cache(maxsize=32)
 def _data0(config: Config, tuning: Tuning = TUNING):
+    _gl.default_gl()
     from mujoco import mjx
     with jax.ensure_compile_time_eval():
         return mjx.make_data(mjx_model(config, tuning))
@@ -193,6 +196,7 @@ def step(config: Config, physics: MjxPhysics, wheels, tuning: Tuning = TUNING):
 
     wheels (R, 2) left, right in e-puck steps/s. Returns (MjxPhysics, pose (R, 3)).
     """
+    _gl.default_gl()
     from mujoco import mjx
     m = mjx_model(config, tuning)
     v, omega = twist(config, wheels)                                            # (R,), (R,)
