@@ -11,7 +11,11 @@ each ended by block_until_ready.
 """
 from __future__ import annotations
 
-import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "disable")  # physics only: no OpenGL needed (or wanted)
+
+import argparse  # noqa: E402
 import datetime
 import platform
 import time

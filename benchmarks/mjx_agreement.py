@@ -7,7 +7,11 @@ error and z = diff / combined SE; exits non-zero if any |z| >= 2.
 """
 from __future__ import annotations
 
-import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "disable")  # physics only: no OpenGL needed (or wanted)
+
+import argparse  # noqa: E402
 import sys
 import time
 
