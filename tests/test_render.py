@@ -134,3 +134,16 @@ def test_episode_video_gif(tmp_path):
     assert strong.sum() > 20
     with pytest.raises(ValueError, match="suffix"):
         render.episode_video(c, ro.trajectory, tmp_path / "run.avi")
+
+
+def test_episode_video_mp4(tmp_path, monkeypatch):
+    """MP4 goes through ffmpeg: written when it is on PATH, else a ValueError saying so."""
+    import shutil
+    c = C.replace(horizon_s=0.64)
+    ro = mjxswarm.rollout(c, Params(), mjxswarm.run_key(0, 0, 0))
+    if shutil.which("ffmpeg"):
+        path = render.episode_video(c, ro, tmp_path / "run.mp4", size=101)
+        assert path.stat().st_size > 1000
+    monkeypatch.setattr(render.shutil, "which", lambda name: None)
+    with pytest.raises(ValueError, match="ffmpeg"):
+        render.episode_video(c, ro, tmp_path / "run2.mp4")
