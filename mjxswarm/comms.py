@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .config import Config
+from .numerics import ordered_sum
 
 
 def reception(config: Config, params, positions, emission, colour):
@@ -26,7 +27,8 @@ def reception(config: Config, params, positions, emission, colour):
     strength = jnp.minimum(1.0 / jnp.maximum(r2, 1e-12), params.saturation) / params.saturation
     weight = jnp.where(heard, strength * emission[None, :], 0.0)               # (R, R)
     onehot = (colour[:, None] == jnp.arange(config.n_colours)).astype(jnp.float32)  # (R, C)
-    return jnp.minimum(weight @ onehot, 1.0)
+    # order-fixed sum over senders: results must not depend on the batch (numerics.py)
+    return jnp.minimum(ordered_sum(weight[:, :, None] * onehot[None, :, :], axis=1), 1.0)
 
 
 def modulate(config: Config, params, stimulus, received):

@@ -6,6 +6,7 @@ import math
 import jax.numpy as jnp
 
 from .config import BRAITENBERG_W, IR_LUT_VALUE, Config
+from .numerics import ordered_sum
 from .state import S1, S2
 
 # Free space reads the table's last value: subtracting it makes free space give no turn.
@@ -16,7 +17,8 @@ def avoidance(ir):
     """Braitenberg terms (left, right), each (R,), in wheel steps/s from IR readings (R, 8)."""
     w = jnp.asarray(BRAITENBERG_W, jnp.float32)
     excess = ir - IR_BIAS
-    return excess @ w[8:] / 80.0, excess @ w[:8] / 80.0
+    # order-fixed sums over the 8 sensors: the same bits for any batch (numerics.py)
+    return ordered_sum(excess * w[8:], -1) / 80.0, ordered_sum(excess * w[:8], -1) / 80.0
 
 
 def wheel_speeds(config: Config, params, fsm, target_px, ir):

@@ -4,6 +4,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from .config import Config
+from .numerics import ordered_sum
 
 METRICS = ("tasks", "tasks_per_min", "distance_m", "distance_per_task", "one_minus_d_per_n",
            "frac_s1", "frac_s2", "frac_s3")
@@ -22,7 +23,7 @@ def run_metrics(config: Config, state) -> dict:
     """
     n = state.completed
     minutes = state.t * config.dt / 60.0
-    distance = jnp.sum(state.distance, axis=-1)
+    distance = ordered_sum(state.distance, axis=-1)   # same bits for any batch
     d_per_n = distance / jnp.maximum(n, 1)
     steps = jnp.sum(state.state_steps, axis=-2)                      # (..., 3)
     frac = steps / jnp.maximum(jnp.sum(steps, axis=-1, keepdims=True), 1)

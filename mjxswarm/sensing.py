@@ -267,23 +267,16 @@ def ir_readings(config: Config, poses):
     return lut_reading(dist)
 
 
-def _lut_hinges():
-    d = np.asarray(IR_LUT_DISTANCE, np.float64)
-    v = np.asarray(IR_LUT_VALUE, np.float64)
-    slope = np.diff(v) / np.diff(d)
-    change = np.diff(np.concatenate([slope, [0.0]]))   # slope changes at knots 1..n-1
-    return d.astype(np.float32), v.astype(np.float32), slope.astype(np.float32), change.astype(np.float32)
-
-
-_LUT_D, _LUT_V, _LUT_SLOPE, _LUT_CHANGE = _lut_hinges()
+_LUT_D = np.asarray(IR_LUT_DISTANCE, np.float32)
+_LUT_V = np.asarray(IR_LUT_VALUE, np.float32)
+_LUT_SLOPE = (np.diff(np.asarray(IR_LUT_VALUE, np.float64))
+              / np.diff(np.asarray(IR_LUT_DISTANCE, np.float64))).astype(np.float32)
 
 
 def lut_reading(dist):
-    """Webots look-up table by linear interpolation, clamped at both ends, written as a
-    sum of hinges (fuses into a few multiply-adds; no search). dist in m."""
-    # Clamped to the last knot first: beyond it the hinges cancel (inf gave NaN, and
-    # metres of free space lost float32 precision to the large slopes).
-    d = jnp.clip(dist, 0.0, _LUT_D[-1])[..., None]
-    value = _LUT_V[0] + _LUT_SLOPE[0] * d[..., 0]
-    value = value + jnp.sum(_LUT_CHANGE * jnp.maximum(d - _LUT_D[1:], 0.0), axis=-1)
-    return value
+    """Webots look-up table by linear interpolation, clamped at both ends. dist in m.
+    The segment is found by counting the knots passed (an integer sum, exact), then one
+    multiply-add: no float reduction, so the same bits for any batch, and no search."""
+    d = jnp.clip(dist, 0.0, _LUT_D[-1])
+    segment = jnp.sum(d[..., None] >= _LUT_D[1:-1], axis=-1, dtype=jnp.int32)  # 0 .. n-2
+    return jnp.asarray(_LUT_V)[segment] + jnp.asarray(_LUT_SLOPE)[segment] * (d - jnp.asarray(_LUT_D)[segment])

@@ -98,7 +98,8 @@ def step(config: Config, params: Params, state: SimState):
     target = jnp.where(chosen >= 0, _take(centre, chosen), (w - 1) / 2.0)
     wheels = controller.wheel_speeds(config, params, fsm, target, ir)
     physics, pose = backend(config).step(config, state.physics, wheels)
-    moved = jnp.sqrt(jnp.sum((pose[:, :2] - state.pose[:, :2]) ** 2, axis=-1))
+    step_x, step_y = pose[:, 0] - state.pose[:, 0], pose[:, 1] - state.pose[:, 1]
+    moved = jnp.sqrt(step_x * step_x + step_y * step_y)                      # (R,) m
     # events
     ev_xy, ev_colour, ev_work, processed, done = events.process(
         config, params, k_events, pose[:, :2], state.events_xy, state.events_colour,

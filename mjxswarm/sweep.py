@@ -288,10 +288,12 @@ def resolve_file(arg: str | None) -> Path:
 
 # ---- chunking -----------------------------------------------------------------------
 
-# Arenas per device from which a call is no longer overhead-bound (measured: CPU
-# saturates at tens of arenas; MJX/JAX on a GPU needs tens of thousands), and the most
-# worth putting in one chunk (larger gives no speed, only coarser progress and resume).
-_EFFICIENT = {"cpu": (64, 512)}
+# Arenas per device from which a call is no longer overhead-bound, and the most worth
+# putting in one chunk (larger gives no speed, only coarser progress and resume).
+# Measured (docs/performance.md): the planar backend on the 2-core CPU runs 8.8e4
+# arena-steps/s at a batch of 256, 1.1e5 at 1024, 1.26e5 at 4096; on an H100 it needs
+# tens of thousands of arenas.
+_EFFICIENT = {"cpu": (1024, 4096)}
 _EFFICIENT_ACCEL = (32768, 65536)
 
 

@@ -183,3 +183,16 @@ def test_metrics_with_no_task_count_n_as_one():
     m = metrics.run_metrics(CFG, state)
     assert float(m["one_minus_d_per_n"]) == pytest.approx(0.5)
     assert float(m["tasks_per_min"]) == pytest.approx(4 / (100 * 0.064 / 60))
+
+
+def test_full_episodes_do_not_depend_on_batch_size():
+    """Whole 180 s default runs give the same bits alone as inside a larger, odd-sized
+    batch (XLA vectorises differently per batch shape; float sums are order-fixed so
+    last-bit differences cannot grow over 2812 steps into different runs)."""
+    cfg = Config()
+    settings = mjxswarm.presets.batch(["fig3a", "fig9a"])
+    big = mjxswarm.simulate(cfg, settings, runs=37, seed=3)
+    for s in range(2):
+        small = mjxswarm.simulate(cfg, settings[s], runs=3, seed=3, settings=[s], first_run=5)
+        mine = big[(big.setting == s) & big.run.between(5, 7)].reset_index(drop=True)
+        pd.testing.assert_frame_equal(small[METRIC_COLS], mine[METRIC_COLS])

@@ -341,7 +341,9 @@ def test_plan_chunks_cover_every_run_once():
 def test_auto_chunk_size():
     arena = sweep.per_arena_bytes(sweep.load(SWEEPS / "paper.toml").config)
     c = sweep.auto_chunk_size(720, 1, "cpu", arena, 4 * 2**30)
-    assert c == 90                          # 8 chunks on a CPU: progress and resume points
+    assert c == 720                         # below the CPU's efficient batch: one call
+    c = sweep.auto_chunk_size(40_000, 1, "cpu", arena, 4 * 2**30)
+    assert c == 4000                        # a large grid: 10 balanced chunks of <= 4096
     assert sweep.auto_chunk_size(720, 1, "gpu", arena, 40 * 2**30) == 720   # one call
     c = sweep.auto_chunk_size(40_000, 1, "gpu", arena, 40 * 2**30)
     assert c == 20_000                      # balanced: two equal calls, little padding
