@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_LUT_VALUE, Config
-from .geometry import ray_circle_distance, ray_wall_distance, wrap_angle
+from .geometry import ray_circle_distance, ray_wall_distance
 
 
 def focal_px(config: Config) -> float:
