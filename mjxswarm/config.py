@@ -87,8 +87,9 @@ class Config:
         _check(math.isfinite(self.camera_offset) and 0 <= self.camera_offset < self.robot_radius,
                "camera_offset", self.camera_offset, f"[0, robot_radius={self.robot_radius})")
         _check(self.camera_fov < math.pi, "camera_fov", self.camera_fov, "(0, pi) rad")
-        _check(0 <= self.camera_row < self.camera_height, "camera_row", self.camera_row,
-               f"0 <= row < camera_height={self.camera_height}")
+        _check(isinstance(self.camera_row, (int, np.integer)) and not isinstance(self.camera_row, bool)
+               and 0 <= self.camera_row < self.camera_height, "camera_row", self.camera_row,
+               f"an integer, 0 <= row < camera_height={self.camera_height}")
         _check(self.backend in BACKENDS, "backend", self.backend, f"one of {BACKENDS}")
         _check(self.camera in CAMERA_MODES, "camera", self.camera, f"one of {CAMERA_MODES}")
         _check(self.choice in CHOICE_RULES, "choice", self.choice, f"one of {CHOICE_RULES}")
@@ -174,7 +175,14 @@ class Params:
                 raise ValueError(f"{name}={float(v)!r} is out of range: allowed "
                                  f"{_allowed(name, lo, hi, allow_inf)} ({doc})")
             arrays[name] = a.astype(np.float32)
-        shape = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+        try:
+            shape = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+        except ValueError:
+            batched = {n: a.shape[0] for n, a in arrays.items() if a.ndim == 1}
+            raise ValueError(
+                "Params fields have different batch sizes: "
+                + ", ".join(f"{n} has {b}" for n, b in batched.items())
+                + "; allowed: scalars and 1-D arrays of one common length") from None
         for name, a in arrays.items():
             object.__setattr__(self, name, np.broadcast_to(a, shape).copy())
 

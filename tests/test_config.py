@@ -117,3 +117,13 @@ def test_params_batch_broadcast_and_index():
     assert Params.stack([p[0], p[1]]) == p
     with pytest.raises(AttributeError):
         p.theta = 3
+
+
+def test_fractional_camera_row_is_refused():
+    with pytest.raises(ValueError, match=r"camera_row=18\.5.*an integer"):
+        Config(camera_row=18.5)
+
+
+def test_params_with_different_batch_sizes_name_the_fields():
+    with pytest.raises(ValueError, match=r"theta has 3, alpha has 2"):
+        Params(theta=[5.0, 6.0, 7.0], alpha=[0.0, 1.0])

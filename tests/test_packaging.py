@@ -42,3 +42,5 @@ def test_wheel_contains_models(tmp_path):
     for f in ("arena.xml", "epuck.xml", "event.xml", "__init__.py"):
         assert f"mjxswarm/models/{f}" in names
     assert "mjxswarm/physics/mjx.py" in names and "mjxswarm/render.py" in names
+    for f in ("paper.toml", "fig3_4_fixed.toml", "pso_public.toml", "pso_private_adaptive.toml"):
+        assert f"mjxswarm/sweeps/{f}" in names

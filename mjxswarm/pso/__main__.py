@@ -9,6 +9,22 @@ from pathlib import Path
 DEFAULT_FILE = "sweeps/pso_private_adaptive.toml"
 
 
+def resolve_file(name: str) -> Path:
+    """A path as given when it exists; else the file of that name (with or without
+    .toml, with or without the sweeps/ prefix) in the sweeps/ folder shipped with the
+    package, so `python -m mjxswarm.pso pso_public` works from any directory."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    from ..sweep import sweeps_dir
+    folder = sweeps_dir()
+    if folder is not None:
+        for candidate in (folder / path.name, folder / (path.name + ".toml")):
+            if candidate.is_file():
+                return candidate
+    return path  # let the loader report the missing file with its name
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m mjxswarm.pso",
@@ -35,7 +51,7 @@ def main(argv=None) -> int:
     from ..spec import SpecError
     from . import tune, tunespec
     try:
-        spec = tunespec.load(Path(args.file)).with_overrides(
+        spec = tunespec.load(resolve_file(args.file)).with_overrides(
             iterations=args.iterations, particles=args.particles, runs=args.runs, seed=args.seed)
     except SpecError as e:
         print(f"error: {e}", file=sys.stderr)
