@@ -66,6 +66,23 @@ def _split_dotted(s: str) -> tuple:
     return tuple(p.strip("\"'") for p in parts)
 
 
+def _scan_array(chars, depth: int, element: int, on_element):
+    """Walk the text of a TOML array: each inline table opened at depth 0 is a new
+    element (on_element(index) is called); braces change the depth; a ']' at depth 0
+    closes the array. Returns (depth, element, closed)."""
+    for ch in chars:
+        if ch == "{":
+            if depth == 0:
+                element += 1
+                on_element(element)
+            depth += 1
+        elif ch == "}":
+            depth -= 1
+        elif ch == "]" and depth == 0:
+            return depth, element, True
+    return depth, element, False
+
+
 def _line_index(text: str) -> dict:
     """Key path -> 1-based line of its first appearance. Handles [tables], [[arrays of
     tables]], dotted keys, one-line inline tables, and multi-line arrays of one-line inline
@@ -83,17 +100,10 @@ def _line_index(text: str) -> dict:
     for n, raw in enumerate(text.splitlines(), start=1):
         line = re.sub(r"#.*$", "", raw) if '"' not in raw and "'" not in raw else raw
         if array is not None:
-            for ch_i, ch in enumerate(line):
-                if ch == "{":
-                    if depth == 0:
-                        element += 1
-                        put(array + (element,), n)
-                    depth += 1
-                elif ch == "}":
-                    depth -= 1
-                elif ch == "]" and depth == 0:
-                    array = None
-                    break
+            depth, element, closed = _scan_array(line, depth, element,
+                                                 lambda e, a=array: put(a + (e,), n))
+            if closed:
+                array = None
             if array is not None or depth:
                 for k in _INLINE_KEY.findall(line):
                     if element >= 0:
@@ -127,18 +137,7 @@ def _line_index(text: str) -> dict:
                 put(path + (k,), n)
         elif rest.startswith("["):
             # a one-line array (of values or inline tables), or the start of a multi-line one
-            d, el, closed = 0, -1, False
-            for ch in rest[1:]:
-                if ch == "{":
-                    if d == 0:
-                        el += 1
-                        put(path + (el,), n)
-                    d += 1
-                elif ch == "}":
-                    d -= 1
-                elif ch == "]" and d == 0:
-                    closed = True
-                    break
+            d, el, closed = _scan_array(rest[1:], 0, -1, lambda e, a=path: put(a + (e,), n))
             if not closed:
                 array, element, depth = path, el, d
     return index
