@@ -16,7 +16,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from mjxswarm import Config, reset, Params
 from mjxswarm.physics import mjx as P

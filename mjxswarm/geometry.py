@@ -9,22 +9,16 @@ def wrap_angle(a):
     return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
 
 
-def _unit(direction):
-    if isinstance(direction, tuple):
-        return direction
-    return jnp.cos(direction), jnp.sin(direction)
-
-
 def ray_circle_distance(origin, direction, centres, radius):
     """Distance along rays to the first crossing of circles; inf where a ray misses.
 
-    origin: (..., 2) ray origins; direction: (...) ray angles (rad, CCW from +x) or a
-    pair (ux, uy) of unit-vector components, each (...);
+    origin: (..., 2) ray origins; direction: a pair (ux, uy) of unit-vector components,
+    each (...) (rotate constant directions rather than take cos/sin of many angles);
     centres: (K, 2); radius: scalar or (K,). Returns (..., K) in metres. A ray that
     starts inside a circle hits it at distance 0.
     """
     # Components written out: XLA's CPU backend runs sums over size-2 axes as slow calls.
-    ux, uy = _unit(direction)
+    ux, uy = direction
     dx, dy = ux[..., None], uy[..., None]                                      # (..., 1)
     rx = centres[:, 0] - origin[..., 0:1]                                      # (..., K)
     ry = centres[:, 1] - origin[..., 1:2]
@@ -41,7 +35,7 @@ def ray_circle_distance(origin, direction, centres, radius):
 def ray_wall_distance(origin, direction, half_size):
     """Distance along rays from inside the square [-h, h]^2 to its walls. origin (..., 2);
     direction as for `ray_circle_distance`."""
-    c, s = _unit(direction)
+    c, s = direction
     # A zero component never reaches that pair of walls: divide by a tiny number instead.
     c = jnp.where(jnp.abs(c) < 1e-9, 1e-9, c)
     s = jnp.where(jnp.abs(s) < 1e-9, 1e-9, s)

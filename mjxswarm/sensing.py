@@ -44,14 +44,23 @@ def camera_origin(config: Config, pose):
         [jnp.cos(pose[..., 2]), jnp.sin(pose[..., 2])], axis=-1)
 
 
-def _camera_frame(config: Config, pose, centres):
-    """Centres (K, 2) in the camera frame of pose (3,): forward and leftward offsets (m).
-    Written out rather than as sums over size-2 axes or a 2x2 matmul, which XLA's CPU
-    backend runs as slow library calls."""
+def _circles(config: Config, pose, centres, radius):
+    """Circles (K, 2), radius (K,) as seen from the camera of pose (3,).
+
+    Returns fwd, left (K,) the centres' forward and leftward offsets in the camera frame
+    (m), dist2 (K,) their squared distance, reach (K,) sqrt(D^2 - r^2) (the distance along
+    a tangent ray), near (K,) D - r (the near side's distance) and inside (K,) whether the
+    camera is inside. Written out rather than as sums over size-2 axes or a 2x2 matmul,
+    which XLA's CPU backend runs as slow library calls.
+    """
     c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
-    origin = camera_origin(config, pose)
-    dx, dy = centres[:, 0] - origin[0], centres[:, 1] - origin[1]
-    return dx * c + dy * s, dy * c - dx * s
+    dx = centres[:, 0] - (pose[0] + config.camera_offset * c)
+    dy = centres[:, 1] - (pose[1] + config.camera_offset * s)
+    fwd, left = dx * c + dy * s, dy * c - dx * s
+    dist2 = fwd * fwd + left * left
+    reach = jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0))
+    near = jnp.maximum(jnp.sqrt(dist2) - radius, 0.0)
+    return fwd, left, dist2, reach, near, dist2 < radius**2
 
 
 def _spans(config: Config, pose, centres, radius):
@@ -67,9 +76,7 @@ def _spans(config: Config, pose, centres, radius):
     """
     w = config.camera_width
     f = focal_px(config)
-    x, y = _camera_frame(config, pose, centres)
-    dist2 = x * x + y * y
-    q = jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0))
+    x, y, _, q, near, inside = _circles(config, pose, centres, radius)
     far = 1e6
     lx, ly = x * q - y * radius, y * q + x * radius          # left edge direction
     rx, ry = x * q + y * radius, y * q - x * radius          # right edge direction
@@ -77,10 +84,8 @@ def _spans(config: Config, pose, centres, radius):
     p_right = jnp.where(rx > 0, w / 2 - f * ry / jnp.where(rx > 0, rx, 1.0), jnp.where(ry < 0, far, -far))
     first = jnp.clip(jnp.ceil(p_left - 0.5), 0, w).astype(jnp.int32)
     last = jnp.clip(jnp.floor(p_right - 0.5), -1, w - 1).astype(jnp.int32)
-    inside = dist2 < radius**2
     first = jnp.where(inside, 0, first)
     last = jnp.where(inside, w - 1, last)
-    near = jnp.maximum(jnp.sqrt(dist2) - radius, 0.0)
     return first, last, near
 
 
@@ -127,14 +132,10 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
                           np.full(r, config.robot_height)]).astype(np.float32)
     label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
                              jnp.zeros(r, jnp.int32)])                           # 0 = grey robot
-    fwd, left = _camera_frame(config, pose, centres)                             # (K,)
-    dist2 = fwd * fwd + left * left
-    dist = jnp.sqrt(dist2)
-    inside = dist2 < radius**2
-    reach = jnp.where(inside, -1.0, jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0)))
-    near = jnp.maximum(dist - radius, 0.0)                                       # (K,) m
+    fwd, left, dist2, reach, near, inside = _circles(config, pose, centres, radius)  # (K,)
+    reach = jnp.where(inside, -1.0, reach)       # inside a circle every ray is in it
     # Ray height at the object: camera_z + near * climb, climb = (v / f) cos(bearing).
-    climb = _row_climb(config).max() * fwd / jnp.maximum(dist, 1e-9)
+    climb = _row_climb(config).max() * fwd / jnp.maximum(jnp.sqrt(dist2), 1e-9)
     seen = config.camera_z + near * climb <= top
     # A camera inside an event sees nothing of it, as in MuJoCo's (and Webots') renderers,
     # which cull a closed cylinder's inside faces; not a full row of its colour (checked
@@ -199,9 +200,9 @@ def stimuli(row, n_colours: int = 3):
     if w > 63:
         raise ValueError(f"camera_width={w} is out of range for stimuli: allowed <= 63")
     mask = row[..., None, :] == jnp.arange(n_colours, dtype=jnp.int32)[:, None]  # (..., C, W)
-    bit = np.arange(w)
-    weight_lo = np.where(bit < 32, np.left_shift(np.uint64(1), np.minimum(bit, 31).astype(np.uint64)), 0).astype(np.uint32)
-    weight_hi = np.where(bit >= 32, np.left_shift(np.uint64(1), np.maximum(bit - 32, 0).astype(np.uint64)), 0).astype(np.uint32)
+    bit = np.left_shift(np.uint64(1), np.arange(w, dtype=np.uint64))          # pixel j -> 2^j
+    weight_lo = (bit & np.uint64(0xFFFFFFFF)).astype(np.uint32)
+    weight_hi = (bit >> np.uint64(32)).astype(np.uint32)
     word = (jnp.sum(jnp.where(mask, weight_lo, jnp.uint32(0)), axis=-1, dtype=jnp.uint32),
             jnp.sum(jnp.where(mask, weight_hi, jnp.uint32(0)), axis=-1, dtype=jnp.uint32))
     starts = [word]                                   # starts[k]: runs of 2**k ones

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import functools
-import time
 from typing import NamedTuple
 
 import jax
@@ -238,16 +237,59 @@ def compile_evaluate(config: Config, batch: int, devices: int | None = None):
         return None
 
 
+def simulate_runs(config: Config, params: Params, setting, run, seed: int = 0, *,
+                  settings=None, labels=None, batch: int | None = None,
+                  devices: int | None = None) -> pd.DataFrame:
+    """The episodes named by (setting, run) pairs, one row each, in `simulate`'s columns.
+
+    params: a batch of S settings; setting (N,): each row's index into it; run (N,): each
+    row's run number; settings (S,): the global id of each setting for the keys (default
+    0..S-1); labels: optional name per setting. batch: compute in calls of exactly this
+    many episodes (the last one padded by repeating its last run, dropped after), so that
+    callers with varying sizes reuse one compiled program; default one call of N. A run's
+    result depends only on (seed, its setting's id, its run number) and its parameters.
+    """
+    if params.batch_size is None:
+        raise ValueError("simulate_runs needs a batched Params (leading axis S)")
+    s = params.batch_size
+    setting = np.asarray(setting, np.int64)
+    run = np.asarray(run, np.int64)
+    ids = np.arange(s) if settings is None else np.asarray(settings, np.int64)
+    n = setting.shape[0]
+    if batch is not None and (not isinstance(batch, (int, np.integer)) or batch < 1):
+        raise ValueError(f"batch={batch!r} is out of range: allowed an integer >= 1")
+    size = n if batch is None else int(batch)
+    flat = params[setting]
+    keys = jax.vmap(lambda si, ri: run_key(seed, si, ri))(
+        jnp.asarray(ids[setting], jnp.uint32), jnp.asarray(run, jnp.uint32))
+    parts = []
+    for start in range(0, n, size):
+        take = np.minimum(np.arange(start, start + size), n - 1)   # pad the last call
+        out = evaluate(config, flat[take], keys[take], devices=devices)
+        parts.append({k: v[: min(size, n - start)] for k, v in out.items()})
+    table = {"setting": ids[setting]}
+    if labels is not None:
+        table["label"] = np.asarray(labels, dtype=object)[setting]
+    table["run"] = run
+    table["seed"] = np.full(n, seed)
+    for name in PARAM_NAMES:
+        table[name] = np.asarray(getattr(flat, name))
+    for k in metrics.metric_names(config):
+        table[k] = np.concatenate([p[k] for p in parts])
+    return pd.DataFrame(table)
+
+
 def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
-             settings=None, first_run: int = 0, labels=None, devices: int | None = None
-             ) -> pd.DataFrame:
+             settings=None, first_run: int = 0, labels=None, batch: int | None = None,
+             devices: int | None = None) -> pd.DataFrame:
     """Run `runs` episodes of every setting in one compiled, batched call.
 
     params: one setting or a batch (S,). settings: the global index of each setting (for
     keys; default 0..S-1), so a setting's runs do not depend on how a sweep is split;
     runs are numbered first_run .. first_run+runs-1. labels: optional name per setting.
-    Returns one row per (setting, run): setting, label, run, seed, every Params field and
-    every metric (`metrics.metric_names`).
+    batch: as in `simulate_runs` (calls of a fixed size). Returns one row per (setting,
+    run): setting, label, run, seed, every Params field and every metric
+    (`metrics.metric_names`).
     """
     if not isinstance(params, Params):
         raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
@@ -255,23 +297,10 @@ def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
         raise ValueError(f"runs={runs!r} is out of range: allowed an integer >= 1")
     batched = params if params.batch_size is not None else Params.stack([params])
     s = batched.batch_size
-    settings = np.arange(s) if settings is None else np.asarray(settings, dtype=np.int64)
-    if settings.shape != (s,):
-        raise ValueError(f"settings has shape {settings.shape}; expected ({s},), one per setting")
+    if settings is not None and np.shape(settings) != (s,):
+        raise ValueError(f"settings has shape {np.shape(settings)}; expected ({s},), one per setting")
     if labels is not None and len(labels) != s:
         raise ValueError(f"labels has {len(labels)} entries; expected {s}, one per setting")
-    run_ids = np.arange(first_run, first_run + runs)
-    setting_of = np.repeat(np.arange(s), runs)
-    flat = jax.tree_util.tree_map(lambda a: np.repeat(a, runs, axis=0), batched)
-    keys = jax.vmap(lambda si, ri: run_key(seed, si, ri))(
-        jnp.asarray(np.repeat(settings, runs), jnp.uint32), jnp.asarray(np.tile(run_ids, s), jnp.uint32))
-    out = evaluate(config, flat, keys, devices=devices)
-    table = {"setting": np.repeat(settings, runs)}
-    if labels is not None:
-        table["label"] = np.asarray(labels, dtype=object)[setting_of]
-    table["run"] = np.tile(run_ids, s)
-    table["seed"] = np.full(s * runs, seed)
-    for name in PARAM_NAMES:
-        table[name] = np.asarray(getattr(flat, name))
-    table.update(out)
-    return pd.DataFrame(table)
+    return simulate_runs(config, batched, np.repeat(np.arange(s), runs),
+                         np.tile(np.arange(first_run, first_run + runs), s), seed,
+                         settings=settings, labels=labels, batch=batch, devices=devices)

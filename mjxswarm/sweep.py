@@ -2,7 +2,7 @@
 
 A sweep file (schema in docs/sweeps.md) names settings (a list, as the paper's (a)-(f), or
 the cartesian product of grid axes), runs per setting, seed and config overrides. The
-sweep runs every (setting, run) pair as one flat batch through `sim.evaluate`, split into
+sweep runs every (setting, run) pair as one flat batch through `sim.simulate_runs`, split into
 chunks of equal size (the last one padded) so that one compiled program serves them all,
 writes each finished chunk atomically, and ends with, under OUT/<name>/:
 
@@ -35,7 +35,7 @@ import pandas as pd
 from . import io as mio
 from . import metrics as mmetrics
 from . import presets, spec
-from .config import PARAM_DOCS, PARAM_NAMES, Config, Params
+from .config import PARAM_NAMES, Config, Params
 from .spec import SpecError
 
 __all__ = ["Sweep", "SweepError", "load", "loads", "plan_chunks", "auto_chunk_size",
@@ -347,30 +347,13 @@ def _chunk_frame(sweep: Sweep, start: int, stop: int, chunk_size: int,
                  devices: int | None) -> pd.DataFrame:
     """Rows [start, stop) of the flat (setting, run) batch, computed in a padded batch of
     chunk_size so every chunk hits the same compiled program. Columns as `simulate`."""
-    import jax
-    import jax.numpy as jnp
-
     from . import sim
-    ids = np.arange(start, start + chunk_size)
-    ids = np.minimum(ids, stop - 1)                  # pad by repeating the last run
-    setting, run_id = ids // sweep.runs, ids % sweep.runs
-    flat = sweep.params[setting]
-    seed = sweep.seed
-    keys = jax.vmap(lambda si, ri: sim.run_key(seed, si, ri))(
-        jnp.asarray(setting, jnp.uint32), jnp.asarray(run_id, jnp.uint32))
-    out = sim.evaluate(sweep.config, flat, keys, devices=devices)
-    n = stop - start
-    table = {"setting": setting[:n].astype(np.int64),
-             "label": np.asarray(sweep.labels, dtype=object)[setting[:n]]}
+    ids = np.arange(start, stop)
+    frame = sim.simulate_runs(sweep.config, sweep.params, ids // sweep.runs, ids % sweep.runs,
+                              sweep.seed, labels=sweep.labels, batch=chunk_size, devices=devices)
     if any(sweep.groups):
-        table["group"] = np.asarray(sweep.groups, dtype=object)[setting[:n]]
-    table["run"] = run_id[:n].astype(np.int64)
-    table["seed"] = np.full(n, seed, dtype=np.int64)
-    for name in PARAM_NAMES:
-        table[name] = np.asarray(getattr(flat, name))[:n]
-    for k in mmetrics.metric_names(sweep.config):   # evaluate's dict comes back key-sorted
-        table[k] = out[k][:n]
-    return pd.DataFrame(table)
+        frame.insert(2, "group", np.asarray(sweep.groups, dtype=object)[ids // sweep.runs])
+    return frame
 
 
 def _chunk_path(chunks_dir: Path, i: int) -> Path:

@@ -3,7 +3,6 @@ it must run the sweep itself (quick mode: 3 runs x 10 s), draw every figure pair
 the paper's claims beside checks computed from the runs it wrote."""
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import mjxswarm
-from mjxswarm import Config, Params, presets
+from mjxswarm import Config, presets
 from mjxswarm.physics import planar
 
 CFG = Config(n_robots=2, n_events=3, horizon_s=3.2)

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mjxswarm.pso import tune, tunespec
+from mjxswarm.pso import tunespec
 from mjxswarm.pso.__main__ import main
 from mjxswarm.spec import SpecError
 
@@ -219,5 +219,5 @@ def test_final_chunks_equal_one_simulate_call():
     params = presets.batch(["fig5b", "fig9a", "fig3c"])
     ids = np.full(3, 77)
     one = simulate(cfg, params, runs=4, seed=2, settings=ids, labels=["a", "b", "c"])
-    chunked = tune.simulate_in_chunks(cfg, params, 4, 2, ids, ["a", "b", "c"], chunk=5)
+    chunked = simulate(cfg, params, runs=4, seed=2, settings=ids, labels=["a", "b", "c"], batch=5)
     pd.testing.assert_frame_equal(one, chunked)

@@ -14,7 +14,6 @@ import pandas as pd
 import pytest
 
 from mjxswarm import Params, io as mio, presets, spec, sweep, tables
-from mjxswarm.config import PARAM_NAMES
 from mjxswarm.spec import SpecError
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"

@@ -28,17 +28,14 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
 from .. import io as mio
 from .. import presets, tables
 from ..config import PARAM_NAMES, Params
-from ..sim import evaluate, run_key, simulate
+from ..sim import simulate
 from . import core
 from .archive import non_dominated
 from .minimize import init_key, iteration_key
@@ -83,37 +80,6 @@ def evaluate_rows(spec: TuneSpec, values: np.ndarray, setting_ids: np.ndarray, r
                   settings=setting_ids)
     means = df.groupby("setting", sort=False)[list(METRICS)].mean().reindex(setting_ids)
     return df, {m: means[m].to_numpy(np.float64) for m in METRICS}
-
-
-def simulate_in_chunks(config, params: Params, runs: int, seed: int, settings, labels,
-                       chunk: int) -> pd.DataFrame:
-    """`simulate(config, params, runs, seed, settings=settings, labels=labels)`, the same
-    table row for row, computed in calls of exactly `chunk` episodes (the last one padded
-    with repeats, dropped after). With chunk = the iterations' batch (E * runs) the
-    simulator's compiled program is reused instead of compiling a second one for the final
-    re-evaluation. Valid because each run depends only on its own params and key."""
-    s = params.batch_size
-    settings = np.asarray(settings, np.int64)
-    run_ids = np.arange(runs)
-    flat = jax.tree_util.tree_map(lambda a: np.repeat(np.asarray(a), runs, axis=0), params)
-    keys = jax.vmap(lambda si, ri: run_key(seed, si, ri))(
-        jnp.asarray(np.repeat(settings, runs), jnp.uint32),
-        jnp.asarray(np.tile(run_ids, s), jnp.uint32))
-    total = s * runs
-    pad = (-total) % chunk
-    idx = np.concatenate([np.arange(total), np.full(pad, total - 1)])
-    parts = []
-    for start in range(0, total + pad, chunk):
-        take = idx[start:start + chunk]
-        parts.append(evaluate(config, flat[take], keys[take]))
-    out = {k: np.concatenate([p[k] for p in parts])[:total] for k in parts[0]}
-    table = {"setting": np.repeat(settings, runs),
-             "label": np.asarray(labels, dtype=object)[np.repeat(np.arange(s), runs)],
-             "run": np.tile(run_ids, s), "seed": np.full(total, seed)}
-    for name in PARAM_NAMES:
-        table[name] = np.asarray(getattr(flat, name))
-    table.update(out)
-    return pd.DataFrame(table)
 
 
 # ---- checkpoint ---------------------------------------------------------------------
@@ -274,9 +240,11 @@ def final_selection(spec: TuneSpec, state, rows_per_iteration: int) -> dict:
         estimates.append({})
     final_id = spec.iterations * rows_per_iteration      # never used by an iteration
     batch = Params.stack(settings)
-    df = simulate_in_chunks(spec.config, batch, spec.final_runs, spec.seed,
-                            np.full(len(settings), final_id), labels,
-                            chunk=rows_per_iteration * spec.runs)
+    # in calls of the iterations' batch size: the simulator's program is reused instead
+    # of compiling a second one for the final re-evaluation
+    df = simulate(spec.config, batch, spec.final_runs, spec.seed,
+                  settings=np.full(len(settings), final_id), labels=labels,
+                  batch=rows_per_iteration * spec.runs)
     df["score"] = score(spec, {m: df[m].to_numpy() for m in METRICS})
     summary = tables.summarise(df, "label", [*METRICS, "score"], seed=spec.seed)
     summary["kind"] = kinds
