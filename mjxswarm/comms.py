@@ -21,8 +21,9 @@ def reception(config: Config, params, positions, emission, colour):
     neighbour counts 1; R(c) = min(1, sum_j strength_ij * emission_j [colour_j = c]).
     """
     n = positions.shape[0]
-    diff = positions[:, None, :] - positions[None, :, :]
-    r2 = jnp.sum(diff**2, axis=-1)                                             # (R, R)
+    dx = positions[:, None, 0] - positions[None, :, 0]
+    dy = positions[:, None, 1] - positions[None, :, 1]
+    r2 = dx * dx + dy * dy                                                     # (R, R)
     heard = (r2 <= params.comm_range**2) & ~jnp.eye(n, dtype=bool) & (emission[None, :] > 0)
     strength = jnp.minimum(1.0 / jnp.maximum(r2, 1e-12), params.saturation) / params.saturation
     weight = jnp.where(heard, strength * emission[None, :], 0.0)               # (R, R)

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config
+from .numerics import argmin_first, chain_all, chain_any, int_sum
 
 
 # Candidate positions drawn per new event; the first one clear of every robot is used.
@@ -24,13 +25,19 @@ def spawn(config: Config, key, robots_xy, shape=()):
     bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
     half = config.arena_size / 2 - config.event_radius
     cand = bits[..., :SPAWN_CANDIDATES]
-    unit = jnp.stack([(cand >> 16), (cand & 0xFFFF)], axis=-1).astype(jnp.float32)
-    xy = ((unit + 0.5) * (2.0 / 65536.0) - 1.0) * half                         # (..., K, 2)
-    d2 = ((xy[..., None, 0] - robots_xy[:, 0]) ** 2
-          + (xy[..., None, 1] - robots_xy[:, 1]) ** 2)                         # (..., K, R)
-    clear = jnp.all(d2 >= config.contact_distance**2, axis=-1)                 # (..., K)
-    pick = jnp.argmax(clear, axis=-1)                                          # first clear, else 0
-    xy = jnp.take_along_axis(xy, pick[..., None, None], axis=-2)[..., 0, :]
+
+    def coordinate(u):                                                         # (..., K) m
+        return ((u.astype(jnp.float32) + 0.5) * (2.0 / 65536.0) - 1.0) * half
+
+    x, y = coordinate(cand >> 16), coordinate(cand & 0xFFFF)
+    d2 = (x[..., None] - robots_xy[:, 0]) ** 2 + (y[..., None] - robots_xy[:, 1]) ** 2  # (..., K, R)
+    clear = chain_all(d2 >= config.contact_distance**2, axis=-1)               # (..., K)
+    # The first clear candidate, else the first: selects from the last candidate back
+    # (chains, not reductions or gathers: see numerics.py).
+    px, py = x[..., 0], y[..., 0]
+    for k in range(SPAWN_CANDIDATES - 1, -1, -1):
+        px, py = jnp.where(clear[..., k], x[..., k], px), jnp.where(clear[..., k], y[..., k], py)
+    xy = jnp.stack([px, py], axis=-1)
     # Modulo bias of 2^32 mod C is below 1e-9 for C <= 3.
     colour = (bits[..., SPAWN_CANDIDATES] % config.n_colours).astype(jnp.int32)
     return xy, colour
@@ -46,19 +53,22 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     positions (R, 2). Returns (events_xy, events_colour, events_work, processed (R, C)
     counts credited this step, completed () count).
     """
-    d2 = jnp.sum((positions[:, None, :] - events_xy[None, :, :]) ** 2, axis=-1)   # (R, M)
+    dx = positions[:, None, 0] - events_xy[None, :, 0]
+    dy = positions[:, None, 1] - events_xy[None, :, 1]
+    d2 = dx * dx + dy * dy                                                        # (R, M)
     contact = d2 < config.contact_distance**2
-    touched = jnp.any(contact, axis=0)                                            # (M,)
+    touched = chain_any(contact, axis=0)                                          # (M,)
     work = events_work - jnp.where(touched, params.work_per_step, 0.0)
     done = touched & (work <= 1e-6)
-    worker = jnp.argmin(jnp.where(contact, d2, jnp.inf), axis=0)                  # (M,)
+    _, worker = argmin_first(jnp.where(contact, d2, jnp.inf), axis=0)             # (M,)
     n_robots = positions.shape[0]
     credit = (worker[None, :] == jnp.arange(n_robots)[:, None]) & done[None, :]   # (R, M)
     colour_1h = events_colour[:, None] == jnp.arange(config.n_colours)            # (M, C)
-    # A broadcast sum, not an integer matmul (slow on GPU).
-    processed = jnp.sum(credit[:, :, None] & colour_1h[None], axis=1, dtype=jnp.int32)  # (R, C)
+    # Integer counts over the events (exact in any order): a chain, not a matmul or a
+    # reduction kernel (numerics.py).
+    processed = int_sum(credit[:, :, None] & colour_1h[None], axis=1)  # (R, C)
     new_xy, new_colour = spawn(config, key, positions, events_colour.shape)
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
-    return events_xy, events_colour, work, processed, jnp.sum(done).astype(jnp.int32)
+    return events_xy, events_colour, work, processed, int_sum(done)

@@ -12,16 +12,17 @@ def wrap_angle(a):
 def ray_circle_distance(origin, direction, centres, radius):
     """Distance along rays to the first crossing of circles; inf where a ray misses.
 
-    origin: (..., 2) ray origins; direction: a pair (ux, uy) of unit-vector components,
-    each (...) (rotate constant directions rather than take cos/sin of many angles);
-    centres: (K, 2); radius: scalar or (K,). Returns (..., K) in metres. A ray that
-    starts inside a circle hits it at distance 0.
+    origin: a pair (ox, oy) of ray origins' coordinates, each (...); direction: a pair
+    (ux, uy) of unit-vector components, each (...) (rotate constant directions rather
+    than take cos/sin of many angles); centres: (K, 2); radius: scalar or (K,). Returns
+    (..., K) in metres. A ray that starts inside a circle hits it at distance 0.
     """
-    # Components written out: XLA's CPU backend runs sums over size-2 axes as slow calls.
+    # Components as separate arrays: XLA's CPU backend runs sums over size-2 axes as slow
+    # calls, and on GPUs stacking and slicing them costs a kernel of its own.
     ux, uy = direction
     dx, dy = ux[..., None], uy[..., None]                                      # (..., 1)
-    rx = centres[:, 0] - origin[..., 0:1]                                      # (..., K)
-    ry = centres[:, 1] - origin[..., 1:2]
+    rx = centres[:, 0] - origin[0][..., None]                                  # (..., K)
+    ry = centres[:, 1] - origin[1][..., None]
     along = rx * dx + ry * dy
     dist2 = rx * rx + ry * ry
     r2 = jnp.asarray(radius) ** 2
@@ -33,12 +34,12 @@ def ray_circle_distance(origin, direction, centres, radius):
 
 
 def ray_wall_distance(origin, direction, half_size):
-    """Distance along rays from inside the square [-h, h]^2 to its walls. origin (..., 2);
+    """Distance along rays from inside the square [-h, h]^2 to its walls. origin and
     direction as for `ray_circle_distance`."""
     c, s = direction
     # A zero component never reaches that pair of walls: divide by a tiny number instead.
     c = jnp.where(jnp.abs(c) < 1e-9, 1e-9, c)
     s = jnp.where(jnp.abs(s) < 1e-9, 1e-9, s)
-    tx = (jnp.sign(c) * half_size - origin[..., 0]) / c
-    ty = (jnp.sign(s) * half_size - origin[..., 1]) / s
+    tx = (jnp.sign(c) * half_size - origin[0]) / c
+    ty = (jnp.sign(s) * half_size - origin[1]) / s
     return jnp.maximum(jnp.minimum(tx, ty), 0.0)

@@ -1,27 +1,121 @@
-"""Order-fixed float reductions, so that a run's results do not depend on its batch.
+"""Order-fixed reductions over small axes, written as static chains of elementwise ops.
 
-XLA's CPU backend vectorises a reduction differently for different batch shapes (and a
-remainder loop takes the elements the vector loop leaves), so `jnp.sum` of float32 can
-differ in the last bit between a batch of 90 runs and one of 720; over a 2812-step
-episode such bits grow into different runs (measured: 492 of 720 paper runs processed a
-different number of tasks). Every float sum inside the step therefore goes through
-`ordered_sum`, a static left-to-right chain of additions, which XLA does not reorder, or
-`exact_sum`, a fixed-point integer sum (cheaper where the chain stops XLA from fusing:
-the planar contact pushes). Integer sums and min/max reductions are exact in any order
-and need nothing.
+Two reasons, both measured:
+- Batch invariance. XLA's CPU backend vectorises a reduction differently for different
+  batch shapes (and a remainder loop takes the elements the vector loop leaves), so
+  `jnp.sum` of float32 can differ in the last bit between a batch of 90 runs and one of
+  720; over a 2812-step episode such bits grow into different runs (measured: 492 of 720
+  paper runs processed a different number of tasks). Every float sum inside the step
+  therefore goes through `ordered_sum`, a static left-to-right chain of additions, which
+  XLA does not reorder, or `exact_sum`, a fixed-point integer sum.
+- Speed on GPUs. Each XLA reduction is a kernel of its own on a GPU, and over an axis of
+  a few elements a slow one: the camera's min over 15 objects took 3.5 of the 4.2 ms of a
+  step at batch 65536 on an H100 (a Triton reduction emitter), the respawn's first clear
+  candidate 0.14 ms. A chain of elementwise ops fuses into its neighbours instead.
+Integer sums, min/max, arg-min and logical reductions are exact in any order, so the
+chains give the same bits as `jnp.sum`, `jnp.min`, `jnp.argmin`, `jnp.any`, ... would;
+on CPUs those XLA reductions are used instead (`_native`), because there the chains
+fuse too greedily and recompute their inputs (measured: a full step 2.2x slower).
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+
+
+def _native() -> bool:
+    """Exact reductions as XLA reduce ops (CPU) rather than elementwise chains (GPU)."""
+    return jax.default_backend() == "cpu"
+
+
+def fold(op, x, axis: int = -1):
+    """x reduced along `axis` by the binary elementwise `op`, applied strictly left to
+    right: op(op(x[0], x[1]), x[2]) ... For small static axes (a handful of terms)."""
+    x = jnp.moveaxis(jnp.asarray(x), axis, 0)
+    total = x[0]
+    for k in range(1, x.shape[0]):  # static unroll over the reduced axis
+        total = op(total, x[k])
+    return total
 
 
 def ordered_sum(x, axis: int = -1):
     """Sum of x along `axis`, added strictly left to right (same bits for any batch)."""
+    return fold(jnp.add, x, axis)
+
+
+def int_sum(x, axis: int = -1):
+    """Sum of integers (or booleans) along `axis` as int32 (exact in any order)."""
+    x = jnp.asarray(x).astype(jnp.int32)
+    return jnp.sum(x, axis=axis, dtype=jnp.int32) if _native() else fold(jnp.add, x, axis)
+
+
+def chain_min(x, axis: int = -1):
+    return jnp.min(x, axis=axis) if _native() else fold(jnp.minimum, x, axis)
+
+
+def chain_max(x, axis: int = -1):
+    return jnp.max(x, axis=axis) if _native() else fold(jnp.maximum, x, axis)
+
+
+def chain_any(x, axis: int = -1):
+    return jnp.any(x, axis=axis) if _native() else fold(jnp.logical_or, x, axis)
+
+
+def chain_or(x, axis: int = -1):
+    """Bitwise OR of unsigned integers along `axis`."""
+    if _native():
+        x = jnp.asarray(x)
+        return jax.lax.reduce(x, jnp.zeros((), x.dtype), jax.lax.bitwise_or, (axis % x.ndim,))
+    return fold(jnp.bitwise_or, x, axis)
+
+
+def chain_all(x, axis: int = -1):
+    return jnp.all(x, axis=axis) if _native() else fold(jnp.logical_and, x, axis)
+
+
+def argmin_first(x, axis: int = -1):
+    """(min, index of its first occurrence) along `axis`, as jnp.min and jnp.argmin
+    (int32; index 0 when every entry is +inf)."""
+    if _native():
+        return jnp.min(x, axis=axis), jnp.argmin(x, axis=axis).astype(jnp.int32)
     x = jnp.moveaxis(jnp.asarray(x), axis, 0)
-    total = x[0]
-    for k in range(1, x.shape[0]):  # static unroll over the reduced axis (a handful of terms)
-        total = total + x[k]
-    return total
+    best, index = x[0], jnp.zeros(x.shape[1:], jnp.int32)
+    for k in range(1, x.shape[0]):
+        better = x[k] < best
+        best = jnp.where(better, x[k], best)
+        index = jnp.where(better, k, index)
+    return best, index
+
+
+def argmax_first(x, axis: int = -1):
+    """Index of the first maximum along `axis` (int32), as jnp.argmax."""
+    return argmin_first(-jnp.asarray(x), axis)[1]
+
+
+def first_true(mask, axis: int = -1):
+    """Index of the first True along `axis` (int32; 0 when none), as jnp.argmax of a
+    boolean mask."""
+    if _native():
+        return jnp.argmax(mask, axis=axis).astype(jnp.int32)
+    mask = jnp.moveaxis(jnp.asarray(mask), axis, 0)
+    index = jnp.zeros(mask.shape[1:], jnp.int32)
+    for k in range(mask.shape[0] - 1, -1, -1):  # from the last, so the first True wins
+        index = jnp.where(mask[k], k, index)
+    return index
+
+
+def select(values, index, axis: int = -1):
+    """values[..., index, ...] along `axis` for an int index array of the other axes'
+    shape (out-of-range indices give entry 0): a chain of selects on GPUs, no gather."""
+    if _native():
+        k = jnp.asarray(values).shape[axis]
+        index = jnp.where((index >= 0) & (index < k), index, 0)
+        return jnp.squeeze(jnp.take_along_axis(values, jnp.expand_dims(index, axis), axis=axis), axis)
+    values = jnp.moveaxis(jnp.asarray(values), axis, 0)
+    out = values[0]
+    for k in range(1, values.shape[0]):
+        out = jnp.where(index == k, values[k], out)
+    return out
 
 
 def exact_sum(x, axis: int = -1, resolution: float = 2.0**-24):
@@ -30,4 +124,4 @@ def exact_sum(x, axis: int = -1, resolution: float = 2.0**-24):
     at the cost of rounding each term to `resolution` (default 6e-8, about float32's
     step at 1). Terms must stay within +-2^31 * resolution (128 by default)."""
     q = jnp.round(jnp.asarray(x) / resolution).astype(jnp.int32)
-    return jnp.sum(q, axis=axis).astype(jnp.float32) * resolution
+    return int_sum(q, axis).astype(jnp.float32) * resolution

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config
+from .numerics import argmax_first, chain_any, chain_max, first_true, int_sum
 
 
 def response_probability(stimulus, threshold, steepness):
@@ -34,15 +35,16 @@ def choose(config: Config, key, probability, stimulus):
     if config.choice == "ordered":
         u = jax.random.uniform(k_draw, (n, 1))
         passed = u < probability
-        first = jnp.argmax(passed, axis=1)
-        return jnp.where(jnp.any(passed, axis=1), first, -1).astype(jnp.int32)
+        first = first_true(passed, axis=1)
+        return jnp.where(chain_any(passed, axis=1), first, -1).astype(jnp.int32)
+    # Reductions over the C colours as chains (numerics.py: no kernel of their own on GPUs)
     passed = jax.random.uniform(k_draw, (n, c)) < probability
     score = jnp.where(passed, stimulus, -jnp.inf)
-    best = jnp.max(score, axis=1, keepdims=True)
+    best = chain_max(score, axis=1)[:, None]
     tied = passed & (score == best)
     tie_break = jnp.where(tied, jax.random.uniform(k_tie, (n, c)), -1.0)
-    pick = jnp.argmax(tie_break, axis=1)
-    return jnp.where(jnp.any(passed, axis=1), pick, -1).astype(jnp.int32)
+    pick = argmax_first(tie_break, axis=1)
+    return jnp.where(chain_any(passed, axis=1), pick, -1).astype(jnp.int32)
 
 
 def adapt_search(params, thresholds, searching):
@@ -56,7 +58,7 @@ def adapt_task(params, thresholds, processed):
     """After processed tasks, processed (R, C) counts per robot and colour: +theta_up on
     every colour when adapting (delta_theta > 0); specialisation -a on the processed
     colour and +b on the others. Floored at the lost threshold."""
-    total = jnp.sum(processed, axis=1, keepdims=True)
+    total = int_sum(processed, axis=1)[:, None]
     up = jnp.where(params.delta_theta > 0, params.theta_up, 0.0) * total
     special = params.spec_up * (total - processed) - params.spec_down * processed
     changed = jnp.maximum(thresholds + up + special, params.lost_threshold)

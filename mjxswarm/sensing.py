@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_LUT_VALUE, Config
 from .geometry import ray_circle_distance, ray_wall_distance
+from .numerics import argmin_first, chain_min, chain_or, select
 
 
 def focal_px(config: Config) -> float:
@@ -45,17 +46,17 @@ def camera_origin(config: Config, pose):
 
 
 def _circles(config: Config, pose, centres, radius):
-    """Circles (K, 2), radius (K,) as seen from the camera of pose (3,).
+    """Circles (K, 2), radius (K,) as seen from the camera of pose (..., 3).
 
-    Returns fwd, left (K,) the centres' forward and leftward offsets in the camera frame
-    (m), dist2 (K,) their squared distance, reach (K,) sqrt(D^2 - r^2) (the distance along
-    a tangent ray), near (K,) D - r (the near side's distance) and inside (K,) whether the
-    camera is inside. Written out rather than as sums over size-2 axes or a 2x2 matmul,
-    which XLA's CPU backend runs as slow library calls.
+    Returns fwd, left (..., K) the centres' forward and leftward offsets in the camera
+    frame (m), dist2 (..., K) their squared distance, reach (..., K) sqrt(D^2 - r^2) (the
+    distance along a tangent ray), near (..., K) D - r (the near side's distance) and
+    inside (..., K) whether the camera is inside. Written out rather than as sums over
+    size-2 axes or a 2x2 matmul, which XLA's CPU backend runs as slow library calls.
     """
-    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
-    dx = centres[:, 0] - (pose[0] + config.camera_offset * c)
-    dy = centres[:, 1] - (pose[1] + config.camera_offset * s)
+    c, s = jnp.cos(pose[..., 2:3]), jnp.sin(pose[..., 2:3])                    # (..., 1)
+    dx = centres[:, 0] - (pose[..., 0:1] + config.camera_offset * c)
+    dy = centres[:, 1] - (pose[..., 1:2] + config.camera_offset * s)
     fwd, left = dx * c + dy * s, dy * c - dx * s
     dist2 = fwd * fwd + left * left
     reach = jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0))
@@ -63,63 +64,83 @@ def _circles(config: Config, pose, centres, radius):
     return fwd, left, dist2, reach, near, dist2 < radius**2
 
 
-def _spans(config: Config, pose, centres, radius):
+def _span_pixels(config: Config, circles, radius):
     """Angular-width projection of circles onto the image row, without trigonometry.
 
     A circle at camera-frame offset (x, y), distance D, radius r, has its tangent rays
     along (x q -+ y r, y q +- x r) with q = sqrt(D^2 - r^2) (left edge, right edge).
     An edge pointing forward lands at image coordinate W/2 - f * tan(edge); one pointing
-    sideways or back lies beyond the image's border on its side. Pixel j is covered when
+    sideways or back lies beyond the image's border on the side of the circle's centre
+    (the span, at most 180 degrees wide, runs from that edge through the centre's
+    bearing; the sign of the edge's own y is wrong once an edge wraps past straight
+    back, as for a camera almost touching a circle). Pixel j is covered when
     its centre j + 0.5 lies between the two: exactly the pixels whose rays hit the circle.
-    centres (K, 2), radius (K,). Returns first, last (K,) int32 (first > last when out of
-    view; the whole row when the camera is inside) and near (K,) = D - r (m).
+    circles: `_circles`' output for K circles; radius (K,). Returns first, last (K,)
+    int32 (first > last when out of view; the whole row when the camera is inside).
     """
     w = config.camera_width
     f = focal_px(config)
-    x, y, _, q, near, inside = _circles(config, pose, centres, radius)
+    x, y, _, q, _, inside = circles
     far = 1e6
     lx, ly = x * q - y * radius, y * q + x * radius          # left edge direction
     rx, ry = x * q + y * radius, y * q - x * radius          # right edge direction
-    p_left = jnp.where(lx > 0, w / 2 - f * ly / jnp.where(lx > 0, lx, 1.0), jnp.where(ly > 0, -far, far))
-    p_right = jnp.where(rx > 0, w / 2 - f * ry / jnp.where(rx > 0, rx, 1.0), jnp.where(ry < 0, far, -far))
+    beyond = jnp.where((y > 0) | ((y == 0) & (x < 0)), -far, far)  # centre left or behind: left
+    p_left = jnp.where(lx > 0, w / 2 - f * ly / jnp.where(lx > 0, lx, 1.0), beyond)
+    p_right = jnp.where(rx > 0, w / 2 - f * ry / jnp.where(rx > 0, rx, 1.0), beyond)
     first = jnp.clip(jnp.ceil(p_left - 0.5), 0, w).astype(jnp.int32)
     last = jnp.clip(jnp.floor(p_right - 0.5), -1, w - 1).astype(jnp.int32)
-    first = jnp.where(inside, 0, first)
-    last = jnp.where(inside, w - 1, last)
-    return first, last, near
+    return jnp.where(inside, 0, first), jnp.where(inside, w - 1, last)
 
 
-# Largest packed key: "no object on this pixel".
+def _spans(config: Config, pose, centres, radius):
+    """Pixel spans of circles centres (K, 2), radius (K,) seen from pose (3,):
+    first, last (K,) int32 as `_span_pixels`, and near (K,) = D - r (m)."""
+    circles = _circles(config, pose, centres, radius)
+    first, last = _span_pixels(config, circles, radius)
+    return first, last, circles[4]
+
+
+# Largest packed key: "no object here".
 _NO_HIT = np.int32(2**31 - 1)
+_ZERO = np.uint32(0)
+
+
+def _below(n):
+    """64-bit masks with bits 0 .. n-1 set, as (..., 2) uint32 words (lo, hi); n int32
+    (...) in [0, 63]. The two words share each operation (one array, not a pair), so
+    XLA fuses them as one value."""
+    bits = jnp.clip(n[..., None] - np.array([0, 32], np.int32), 0, 32).astype(jnp.uint32)
+    return jnp.where(bits >= 32, np.uint32(0xFFFFFFFF),
+                     (np.uint32(1) << jnp.minimum(bits, 31)) - np.uint32(1))
 
 
 def _materialise(*arrays):
     """The (K,) arrays unchanged, but computed once. XLA's CPU compiler would otherwise
-    fuse their arithmetic into the (K, W) pixel loop and redo it for every pixel (4x
-    slower camera); a scatter is never fused into its consumers (optimization_barrier
-    is dropped before fusion on CPU). On a GPU recomputing is cheaper than the scatter
-    (measured on an H100: 8.3e7 vs 5.4e7 arena-steps/s), so it applies to CPUs only."""
+    fuse their arithmetic into each of its consumers and redo it there; a scatter is never
+    fused into its consumers (optimization_barrier is dropped before fusion on CPU). On a
+    GPU recomputing is cheaper than the scatter, so it applies to CPUs only."""
     if jax.default_backend() != "cpu":
         return arrays
     index = jnp.arange(arrays[0].shape[0])
     return tuple(jnp.zeros_like(a).at[index].set(a, unique_indices=True) for a in arrays)
 
 
-def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
-    """Labels of the analysed camera row for one observing robot.
+def camera_masks(config: Config, pose, robots_xy, events_xy, events_colour):
+    """Per colour, the analysed camera row's pixels of that colour, as 64-bit masks.
 
-    pose: (3,) x, y (m), heading (rad, CCW from +x); robots_xy: (R, 2) all robots'
-    centres (entries within one body radius of the observer are the observer itself and
-    are ignored); events_xy: (M, 2); events_colour: (M,) 0 red, 1 green, 2 blue.
-    Returns (W,) int32: colour per pixel, -1 where none; pixel 0 at the image's left.
+    Arguments as `camera_row`, except that pose may hold several observers, (..., 3).
+    Returns (lo, hi), each (..., C) uint32: bit j of colour c's mask (bit j - 32 of hi
+    for j >= 32) is set where pixel j shows colour c.
 
-    Angular-width projection: a circle at distance D subtends the half-angle asin(r / D),
-    and a pixel's unit ray u falls inside that angle exactly when u . c >= sqrt(D^2 - r^2)
-    (c the circle's centre from the camera): one dot product per pixel and object, no
-    trigonometry in the (W, K) loop. Per pixel the nearest covering object wins
-    (occlusion by the distance D - r to its near side); depth and label are packed into
-    one integer so a single min gives both. An object counts only where the row's
-    climbing ray still passes below its top.
+    Angular-width projection: each object (event cylinder or other robot's body, a
+    circle in the plane) covers the span of pixels between its two tangent rays
+    (`_span_pixels`), a mask of consecutive bits. Occlusion: an object is visible on the
+    pixels of its span that no nearer object covers, nearer by the distance D - r to its
+    near side; depth and label are packed into one integer key, so "nearer" is one
+    integer compare per pair of an event and an object (M K = 150 per robot, against
+    K W = 780 ray tests for a per-pixel minimum, and no reduction over pixels). Equal keys mean the same
+    label, so a tie shows that label either way. Robots are grey: they hide, and show no
+    colour. An object counts only where the row's climbing ray still passes below its top.
     """
     pose = jnp.asarray(pose, jnp.float32)
     robots_xy = jnp.asarray(robots_xy, jnp.float32)
@@ -132,8 +153,8 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
                           np.full(r, config.robot_height)]).astype(np.float32)
     label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
                              jnp.zeros(r, jnp.int32)])                           # 0 = grey robot
-    fwd, left, dist2, reach, near, inside = _circles(config, pose, centres, radius)  # (K,)
-    reach = jnp.where(inside, -1.0, reach)       # inside a circle every ray is in it
+    circles = _circles(config, pose, centres, radius)
+    fwd, _, dist2, _, near, inside = circles                                    # (..., K)
     # Ray height at the object: camera_z + near * climb, climb = (v / f) cos(bearing).
     climb = _row_climb(config).max() * fwd / jnp.maximum(jnp.sqrt(dist2), 1e-9)
     seen = config.camera_z + near * climb <= top
@@ -141,18 +162,39 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     # which cull a closed cylinder's inside faces; not a full row of its colour (checked
     # against mujoco.Renderer in tests/test_render.py).
     seen = seen & ~(inside & (np.arange(m + r) < m))
-    own = (robots_xy[:, 0] - pose[0]) ** 2 + (robots_xy[:, 1] - pose[1]) ** 2
-    is_self = jnp.concatenate([jnp.zeros(m, bool), own < config.robot_radius**2])
-    # Pack (depth in 1/65536 m, label) so a single min picks the nearest and its colour.
-    key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label      # (K,)
-    key = jnp.where(seen & ~is_self, key, _NO_HIT)
-    key, fwd, left, reach = _materialise(key, fwd, left, reach)
-    angles = pixel_angles(config)
-    ray_x, ray_y = np.cos(angles), np.sin(angles)                               # (W,)
-    # (K, W) with pixels innermost, so the min over objects vectorises along the row.
-    along = fwd[:, None] * ray_x + left[:, None] * ray_y                        # (K, W)
-    nearest = jnp.min(jnp.where(along >= reach[:, None], key[:, None], _NO_HIT), axis=0)
-    return jnp.where(nearest < _NO_HIT, nearest % 4 - 1, -1).astype(jnp.int32)
+    own = (robots_xy[:, 0] - pose[..., 0:1]) ** 2 + (robots_xy[:, 1] - pose[..., 1:2]) ** 2
+    seen = seen & ~jnp.concatenate([jnp.zeros(own.shape[:-1] + (m,), bool),
+                                    own < config.robot_radius**2], axis=-1)
+    # Pack (depth in 1/65536 m, label): equal keys are the same depth and colour.
+    key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label      # (..., K)
+    key = jnp.where(seen, key, _NO_HIT)
+    first, last = _span_pixels(config, circles, radius)
+    cover = jnp.where(seen[..., None], _below(last + 1) & ~_below(first), _ZERO)  # (..., K, 2)
+    key, cover = _materialise(key, cover)
+    # An event's pixels that any nearer object j (key_j < key_k) covers are hidden.
+    nearer = key[..., :, None] < key[..., None, :m]                             # (..., K_j, M)
+    hidden = chain_or(jnp.where(nearer[..., None], cover[..., :, None, :], _ZERO), axis=-3)
+    visible = cover[..., :m, :] & ~hidden                                       # (..., M, 2)
+    colour = label[:m] == jnp.arange(1, config.n_colours + 1)[:, None]          # (C, M)
+    word = chain_or(jnp.where(colour[..., None], visible[..., None, :, :], _ZERO), axis=-2)
+    return word[..., 0], word[..., 1]                                           # (..., C) x 2
+
+
+def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
+    """Labels of the analysed camera row for one observing robot.
+
+    pose: (3,) x, y (m), heading (rad, CCW from +x); robots_xy: (R, 2) all robots'
+    centres (entries within one body radius of the observer are the observer itself and
+    are ignored); events_xy: (M, 2); events_colour: (M,) 0 red, 1 green, 2 blue.
+    Returns (W,) int32: colour per pixel, -1 where none; pixel 0 at the image's left.
+    Per pixel, the colour of the nearest object whose angular width covers the pixel's
+    ray, none where that is a (grey) robot: the masks of `camera_masks` unpacked.
+    """
+    lo, hi = camera_masks(config, pose, robots_xy, events_xy, events_colour)
+    j = np.arange(config.camera_width, dtype=np.uint32)
+    word = jnp.where(j < 32, lo[:, None] >> np.minimum(j, 31), hi[:, None] >> np.maximum(j, 32) - 32)
+    shows = (word & 1) == 1                                                     # (C, W)
+    return jnp.where(jnp.any(shows, axis=0), jnp.argmax(shows, axis=0), -1).astype(jnp.int32)
 
 
 def _shift_right(word, s):
@@ -182,29 +224,43 @@ def _lowest_bit(word):
     return jnp.where(lo != 0, ctz(lo), jnp.where(hi != 0, 32 + ctz(hi), 64))
 
 
+def pack_row(row, n_colours: int = 3):
+    """Per colour, a label row's pixels as 64-bit masks (lo, hi), each (..., C) uint32,
+    the form `camera_masks` returns. row (..., W) labels (-1 none), W <= 63."""
+    row = jnp.asarray(row, jnp.int32)
+    w = row.shape[-1]
+    # Two words of 32 pixels (padded with "no colour"), one integer sum each.
+    halves = jnp.concatenate([row, jnp.full(row.shape[:-1] + (64 - w,), -1, jnp.int32)], axis=-1)
+    halves = halves.reshape(row.shape[:-1] + (1, 2, 32))                       # (..., 1, 2, 32)
+    bit = np.left_shift(np.uint32(1), np.arange(32, dtype=np.uint32))          # pixel j -> 2^(j % 32)
+    mask = halves == jnp.arange(n_colours, dtype=jnp.int32)[:, None, None]     # (..., C, 2, 32)
+    word = jnp.sum(jnp.where(mask, bit, _ZERO), axis=-1, dtype=jnp.uint32)      # (..., C, 2)
+    return word[..., 0], word[..., 1]
+
+
 def stimuli(row, n_colours: int = 3):
     """Per colour, the largest run of consecutive pixels and its centre pixel.
 
     row: (..., W) labels (-1 none), W <= 63. Returns (size (..., C) float32 px, centre
     (..., C) float32 pixel index; the image centre (W-1)/2 where the colour is absent).
-    Ties: the leftmost run.
-
-    No loop over pixels and no scan: each colour's pixels are packed into a 64-bit mask
-    (bit j = pixel j), y_n = "a run of n ones starts here" is built for n = 1, 2, 4, ...,
-    32 by shifted ANDs, and the longest run is found by binary lifting (add 32, 16, ...,
-    1 while some start survives); the surviving lowest bit is the leftmost longest run.
-    """
+    Ties: the leftmost run."""
     row = jnp.asarray(row, jnp.int32)
     w = row.shape[-1]
     # Lifting by 32 + 16 + ... + 1 reaches runs of 63 at most: a full 64-px row read 63.
     if w > 63:
         raise ValueError(f"camera_width={w} is out of range for stimuli: allowed <= 63")
-    mask = row[..., None, :] == jnp.arange(n_colours, dtype=jnp.int32)[:, None]  # (..., C, W)
-    bit = np.left_shift(np.uint64(1), np.arange(w, dtype=np.uint64))          # pixel j -> 2^j
-    weight_lo = (bit & np.uint64(0xFFFFFFFF)).astype(np.uint32)
-    weight_hi = (bit >> np.uint64(32)).astype(np.uint32)
-    word = (jnp.sum(jnp.where(mask, weight_lo, jnp.uint32(0)), axis=-1, dtype=jnp.uint32),
-            jnp.sum(jnp.where(mask, weight_hi, jnp.uint32(0)), axis=-1, dtype=jnp.uint32))
+    return mask_stimuli(pack_row(row, n_colours), w)
+
+
+def mask_stimuli(word, w: int):
+    """`stimuli` from per-colour pixel masks word = (lo, hi), each (...) uint32, of a row
+    of w <= 63 pixels.
+
+    No loop over pixels and no scan: y_n = "a run of n ones starts here" is built for
+    n = 1, 2, 4, ..., 32 by shifted ANDs, and the longest run is found by binary lifting
+    (add 32, 16, ..., 1 while some start survives); the surviving lowest bit is the
+    leftmost longest run.
+    """
     starts = [word]                                   # starts[k]: runs of 2**k ones
     for k in range(1, 6):
         starts.append(_and(starts[-1], _shift_right(starts[-1], 2 ** (k - 1))))
@@ -234,10 +290,11 @@ def interval_stimuli(config: Config, pose, events_xy, events_colour):
     candidate = ((jnp.asarray(events_colour)[None, :] == colours) & (count[None, :] > 0)
                  & (near[None, :] > 0))
     key = jnp.where(candidate, near[None, :], jnp.inf)                         # (C, M)
-    pick = jnp.argmin(key, axis=1)
-    found = jnp.isfinite(jnp.min(key, axis=1))
-    size = jnp.where(found, count[pick], 0).astype(jnp.float32)
-    centre = jnp.where(found, first[pick] + (size - 1) / 2.0, (w - 1) / 2.0)
+    nearest, pick = argmin_first(key, axis=1)
+    found = jnp.isfinite(nearest)
+    size = jnp.where(found, select(jnp.broadcast_to(count, key.shape), pick, axis=1), 0).astype(jnp.float32)
+    centre = jnp.where(found, select(jnp.broadcast_to(first, key.shape), pick, axis=1) + (size - 1) / 2.0,
+                       (w - 1) / 2.0)
     return size, centre.astype(jnp.float32)
 
 
@@ -245,8 +302,8 @@ def all_stimuli(config: Config, poses, events_xy, events_colour):
     """Camera stimuli of every robot: (size (R, C), centre (R, C))."""
     if config.camera == "interval":
         return jax.vmap(lambda p: interval_stimuli(config, p, events_xy, events_colour))(poses)
-    rows = jax.vmap(lambda p: camera_row(config, p, poses[:, :2], events_xy, events_colour))(poses)
-    return stimuli(rows, config.n_colours)
+    masks = jax.vmap(lambda p: camera_masks(config, p, poses[:, :2], events_xy, events_colour))(poses)
+    return mask_stimuli(masks, config.camera_width)
 
 
 def ir_readings(config: Config, poses):
@@ -259,12 +316,12 @@ def ir_readings(config: Config, poses):
     c, s = jnp.cos(poses[:, 2:3]), jnp.sin(poses[:, 2:3])                      # (R, 1)
     hc, hs = np.cos(IR_HEADINGS).astype(np.float32), np.sin(IR_HEADINGS).astype(np.float32)
     ux, uy = c * hc - s * hs, s * hc + c * hs                                   # (R, 8)
-    origin = poses[:, None, :2] + config.robot_radius * jnp.stack([ux, uy], axis=-1)  # (R, 8, 2)
+    origin = (poses[:, 0:1] + config.robot_radius * ux, poses[:, 1:2] + config.robot_radius * uy)  # (R, 8) x 2
     to_robots = ray_circle_distance(origin, (ux, uy), poses[:, :2], config.robot_radius)  # (R,8,R)
     own = jnp.eye(n, dtype=bool)[:, None, :]
     to_robots = jnp.where(own, jnp.inf, to_robots)
     to_wall = ray_wall_distance(origin, (ux, uy), config.arena_size / 2)
-    dist = jnp.minimum(jnp.min(to_robots, axis=-1), to_wall)
+    dist = jnp.minimum(chain_min(to_robots, axis=-1), to_wall)
     return lut_reading(dist)
 
 
@@ -276,8 +333,11 @@ _LUT_SLOPE = (np.diff(np.asarray(IR_LUT_VALUE, np.float64))
 
 def lut_reading(dist):
     """Webots look-up table by linear interpolation, clamped at both ends. dist in m.
-    The segment is found by counting the knots passed (an integer sum, exact), then one
-    multiply-add: no float reduction, so the same bits for any batch, and no search."""
+    One multiply-add on the segment the distance falls in, chosen by a chain of selects
+    over the knots passed: no float reduction (the same bits for any batch), no search
+    and no gather (each a kernel of its own on a GPU)."""
     d = jnp.clip(dist, 0.0, _LUT_D[-1])
-    segment = jnp.sum(d[..., None] >= _LUT_D[1:-1], axis=-1, dtype=jnp.int32)  # 0 .. n-2
-    return jnp.asarray(_LUT_V)[segment] + jnp.asarray(_LUT_SLOPE)[segment] * (d - jnp.asarray(_LUT_D)[segment])
+    value = _LUT_V[0] + _LUT_SLOPE[0] * (d - _LUT_D[0])
+    for k in range(1, len(_LUT_SLOPE)):
+        value = jnp.where(d >= _LUT_D[k], _LUT_V[k] + _LUT_SLOPE[k] * (d - _LUT_D[k]), value)
+    return value

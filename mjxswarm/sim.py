@@ -11,6 +11,7 @@ import pandas as pd
 
 from . import comms, controller, events, metrics, policy, sensing
 from .config import PARAM_NAMES, Config, Params
+from .numerics import int_sum, select
 from .physics import backend
 from .state import S1, S2, S3, SimState
 
@@ -65,8 +66,7 @@ class StepInfo(NamedTuple):
 
 def _take(a, index):
     """a (R, C) at per-robot colour index (R,); index -1 gives 0."""
-    v = jnp.take_along_axis(a, jnp.maximum(index, 0)[:, None], axis=1)[:, 0]
-    return jnp.where(index >= 0, v, 0.0)
+    return jnp.where(index >= 0, select(a, index, axis=1), 0.0)
 
 
 def step(config: Config, params: Params, state: SimState):
@@ -114,7 +114,7 @@ def step(config: Config, params: Params, state: SimState):
     new = SimState(
         pose=pose, fsm=next_fsm, chosen=next_chosen, timer=timer, thresholds=thresholds,
         emission=emission, events_xy=ev_xy, events_colour=ev_colour, events_work=ev_work,
-        tasks=state.tasks + jnp.sum(processed, axis=1), distance=state.distance + moved,
+        tasks=state.tasks + int_sum(processed, axis=1), distance=state.distance + moved,
         state_steps=state_steps, completed=state.completed + done, t=state.t + 1, key=key,
         physics=physics)
     info = StepInfo(pose=pose, fsm=fsm, chosen=chosen, stimulus=size, stimulus_mod=sigma,
@@ -127,8 +127,17 @@ def final_state(config: Config, params: Params, key) -> SimState:
     """Run one episode of config.n_steps steps, keeping only the final state."""
     def body(state, _):
         return step(config, params, state)[0], None
-    state, _ = jax.lax.scan(body, reset(config, params, key), None, length=config.n_steps)
+    state, _ = jax.lax.scan(body, reset(config, params, key), None, length=config.n_steps,
+                            unroll=_scan_unroll())
     return state
+
+
+def _scan_unroll() -> int:
+    """Control steps per iteration of an episode's loop. On GPUs 4, which spreads the
+    loop's fixed cost per iteration over more steps (measured on an H100 at batch 65536:
+    +6 % arena-steps/s, for 3x the compile time); on CPUs 1, where it gains nothing.
+    The steps computed are the same either way."""
+    return 1 if jax.default_backend() == "cpu" else 4
 
 
 @functools.partial(jax.jit, static_argnums=0)

@@ -251,3 +251,43 @@ def test_interval_mode_ignores_robots_but_occlusion_does_not():
     s_i, _ = sensing.interval_stimuli(CFG, pose, ev, col)
     s_o, _ = sensing.stimuli(sensing.camera_row(CFG, pose, robots, ev, col))
     assert float(s_i[0]) > 0 and float(s_o[0]) == 0
+
+
+def _ray_hits(bearing, half_width):
+    """Per pixel, whether its ray (pixel centre) lies within bearing +- half_width (rad),
+    in float64: the angular-width rule itself, independent of the code's projection."""
+    u = W / 2 - (np.arange(W) + 0.5)
+    angle = np.arctan(u / F)
+    off = (angle - bearing + np.pi) % (2 * np.pi) - np.pi
+    return np.abs(off) <= half_width, np.abs(np.abs(off) - half_width)
+
+
+def test_pixels_covered_are_those_whose_rays_fall_in_the_angular_width():
+    # one event at random bearings and distances (down to almost touching the camera):
+    # every pixel agrees with the float64 angular test, except within 1e-4 rad of an edge
+    rng = np.random.default_rng(7)
+    r = CFG.event_radius
+    checked = 0
+    for _ in range(300):
+        d = r * (1 + 10 ** rng.uniform(-3, 1.5))
+        bearing = rng.uniform(-np.pi, np.pi)
+        xy = (CAM_X + d * math.cos(bearing), d * math.sin(bearing))
+        got = row([(xy, 1)]) == 1
+        want, margin = _ray_hits(bearing, math.asin(r / d))
+        wrong = got != want
+        assert np.all(margin[wrong] < 1e-4), (d, bearing, np.nonzero(wrong))
+        checked += want.sum()
+    assert checked > 1000  # many covered pixels were compared
+
+
+def test_camera_almost_touching_an_event_on_its_right_sees_it_on_the_right():
+    # the event's right tangent wraps past straight back (half-width near 90 degrees);
+    # the covered span still runs from its left edge to the image's right border
+    d = CFG.event_radius * 1.002
+    for bearing in (-1.64, -1.5, -1.3):
+        xy = (CAM_X + d * math.cos(bearing), d * math.sin(bearing))
+        labels = row([(xy, 2)])
+        want, _ = _ray_hits(bearing, math.asin(CFG.event_radius / d))
+        assert want[-1] and np.array_equal(labels == 2, want), (bearing, labels)
+        mirrored = row([((xy[0], -xy[1]), 2)])                 # and on the left, the left
+        assert np.array_equal(mirrored[::-1], labels)
