@@ -302,7 +302,13 @@ def all_stimuli(config: Config, poses, events_xy, events_colour):
     """Camera stimuli of every robot: (size (R, C), centre (R, C))."""
     if config.camera == "interval":
         return jax.vmap(lambda p: interval_stimuli(config, p, events_xy, events_colour))(poses)
-    masks = jax.vmap(lambda p: camera_masks(config, p, poses[:, :2], events_xy, events_colour))(poses)
+    if jax.default_backend() == "gpu" and jax.device_count() == 1:
+        # one kernel for the whole camera under vmap over large batches (camera_kernel.py);
+        # it has no sharding rule, so several devices keep the XLA form
+        from .camera_kernel import arena_masks
+        masks = arena_masks(config, poses, events_xy, events_colour)
+    else:
+        masks = jax.vmap(lambda p: camera_masks(config, p, poses[:, :2], events_xy, events_colour))(poses)
     return mask_stimuli(masks, config.camera_width)
 
 

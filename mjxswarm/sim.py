@@ -123,21 +123,24 @@ def step(config: Config, params: Params, state: SimState):
     return new, info
 
 
-def final_state(config: Config, params: Params, key) -> SimState:
-    """Run one episode of config.n_steps steps, keeping only the final state."""
+def final_state(config: Config, params: Params, key, unroll: int = 1) -> SimState:
+    """Run one episode of config.n_steps steps, keeping only the final state. `unroll`
+    steps per iteration of the loop: a speed setting only, the steps are the same."""
     def body(state, _):
         return step(config, params, state)[0], None
     state, _ = jax.lax.scan(body, reset(config, params, key), None, length=config.n_steps,
-                            unroll=_scan_unroll())
+                            unroll=unroll)
     return state
 
 
-def _scan_unroll() -> int:
-    """Control steps per iteration of an episode's loop. On GPUs 4, which spreads the
-    loop's fixed cost per iteration over more steps (measured on an H100 at batch 65536:
-    +6 % arena-steps/s, for 3x the compile time); on CPUs 1, where it gains nothing.
-    The steps computed are the same either way."""
-    return 1 if jax.default_backend() == "cpu" else 4
+def _scan_unroll(batch: int) -> int:
+    """Control steps per loop iteration for a batch of `batch` arenas: 4 for large
+    batches on GPUs, which spreads the loop's fixed cost per iteration over more steps
+    (measured on an H100 at batch 65536: 1.47e8 vs 1.39e8 arena-steps/s), for 2-3x the
+    compile time; 1 elsewhere (at batch 1024 on the H100, 2.11e7 vs 2.07e7: not worth
+    the compile time; on CPUs it gains nothing)."""
+    from .camera_kernel import KERNEL_MIN_BATCH
+    return 4 if jax.default_backend() == "gpu" and batch >= KERNEL_MIN_BATCH else 1
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -176,7 +179,7 @@ def run_key(seed: int, setting: int, run: int):
 @functools.partial(jax.jit, static_argnums=0)
 def _evaluate(config, params, keys):
     def one(p, k):
-        return metrics.run_metrics(config, final_state(config, p, k))
+        return metrics.run_metrics(config, final_state(config, p, k, _scan_unroll(keys.shape[0])))
     return jax.vmap(one)(params, keys)
 
 

@@ -75,14 +75,16 @@ def test_whole_run_gpu_forms_equal_cpu_forms(monkeypatch):
 
 
 def test_unrolled_episode_loop_gives_the_same_run(monkeypatch):
-    # GPUs run the episode's scan 4 steps per iteration (sim._scan_unroll); the run must
-    # not change (here 313 steps: not a multiple of 4)
+    # GPUs run the episode's scan 4 steps per iteration for large batches
+    # (sim._scan_unroll); the run must not change (here 313 steps: not a multiple of 4)
     config = mx.Config(horizon_s=20.0)
     p = presets.get("fig5b").params
     key = mx.run_key(0, 0, 2)
     one = jax.jit(lambda k: mx.sim.final_state(config, p, k))(key)
-    monkeypatch.setattr(mx.sim, "_scan_unroll", lambda: 4)
-    four = jax.jit(lambda k: mx.sim.final_state(config, p, k))(key)
+    four = jax.jit(lambda k: mx.sim.final_state(config, p, k, unroll=4))(key)
+    assert mx.sim._scan_unroll(65536) == 1                    # CPU: no unrolling
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert mx.sim._scan_unroll(65536) == 4 and mx.sim._scan_unroll(1024) == 1
     for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(four)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert int(one.t) == config.n_steps and int(one.completed) > 0
