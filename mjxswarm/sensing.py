@@ -4,7 +4,9 @@ Camera: the analysed row of the pinhole camera is a fan of `camera_width` rays i
 horizontal plane; a pixel's label is the colour of the nearest event cylinder its ray
 hits, or -1 when it hits nothing or a (grey) robot first. The row sits above the optical
 axis, so its rays climb slowly: an object is hit only where the ray is still below the
-object's top (robots are 0.045 m tall: they occlude only within about 1 m).
+object's top (robots are 0.045 m tall: they occlude only within about 1 m). It is computed
+as per-colour pixel masks from each object's angular span (`camera_masks`), with no loop
+or reduction over pixels; `camera_row` unpacks them into labels.
 """
 from __future__ import annotations
 
@@ -22,13 +24,6 @@ from .numerics import argmin_first, chain_min, chain_or, select
 def focal_px(config: Config) -> float:
     """Pinhole focal length in pixels (square pixels)."""
     return (config.camera_width / 2) / math.tan(config.camera_fov / 2)
-
-
-def pixel_angles(config: Config) -> np.ndarray:
-    """(W,) ray angle of each pixel column's centre relative to the heading (rad, CCW);
-    pixel 0 is the left edge of the image, so its angle is positive."""
-    u = config.camera_width / 2 - (np.arange(config.camera_width) + 0.5)
-    return np.arctan(u / focal_px(config)).astype(np.float32)
 
 
 def _row_climb(config: Config) -> np.ndarray:
@@ -138,9 +133,10 @@ def camera_masks(config: Config, pose, robots_xy, events_xy, events_colour):
     pixels of its span that no nearer object covers, nearer by the distance D - r to its
     near side; depth and label are packed into one integer key, so "nearer" is one
     integer compare per pair of an event and an object (M K = 150 per robot, against
-    K W = 780 ray tests for a per-pixel minimum, and no reduction over pixels). Equal keys mean the same
-    label, so a tie shows that label either way. Robots are grey: they hide, and show no
-    colour. An object counts only where the row's climbing ray still passes below its top.
+    K W = 780 ray tests for a per-pixel minimum, and no reduction over pixels). Equal
+    keys mean the same label, so a tie shows that label either way. Robots are grey:
+    they hide, and show no colour. An object counts only where the row's climbing ray
+    still passes below its top. On GPUs, `camera_kernel` computes the same for batches.
     """
     pose = jnp.asarray(pose, jnp.float32)
     robots_xy = jnp.asarray(robots_xy, jnp.float32)
