@@ -23,8 +23,7 @@ events[:, :3] = poses[:, :1, :2] + rng.normal(0, 0.3, (B, 3, 2))    # events nea
 colour = rng.integers(0, 3, (B, m)).astype(np.int32)
 args = [jnp.asarray(a) for a in (poses, events, colour)]
 
-xla = jax.jit(jax.vmap(lambda p, e, c: jax.vmap(
-    lambda q: sensing.camera_masks(cfg, q, p[:, :2], e, c))(p)))
+xla = jax.jit(jax.vmap(lambda p, e, c: sensing.arena_camera_masks(cfg, p, e, c)))
 kernel = jax.jit(lambda p, e, c: camera_kernel.batched_masks(cfg, p, e, c))
 
 

@@ -31,9 +31,10 @@ def T(name, f, *args, reps=20):
 
 
 T("full step", lambda s: mx.step(c, p, s)[0], st)
-T("camera_row", lambda s: jax.vmap(lambda q: sensing.camera_row(c, q, s.pose[:, :2], s.events_xy, s.events_colour))(s.pose), st)
-rows = jax.jit(jax.vmap(lambda s: jax.vmap(lambda q: sensing.camera_row(c, q, s.pose[:, :2], s.events_xy, s.events_colour))(s.pose)))(st)
-T("stimuli", lambda r: sensing.stimuli(r), rows)
+# the camera as the step runs it: per-colour masks of every robot, then their stimuli
+T("camera", lambda s: sensing.arena_camera_masks(c, s.pose, s.events_xy, s.events_colour), st)
+masks = jax.jit(jax.vmap(lambda s: sensing.arena_camera_masks(c, s.pose, s.events_xy, s.events_colour)))(st)
+T("stimuli", lambda m: sensing.mask_stimuli(m, c.camera_width), masks)
 T("interval", lambda s: jax.vmap(lambda q: sensing.interval_stimuli(c, q, s.events_xy, s.events_colour))(s.pose), st)
 T("ir", lambda s: sensing.ir_readings(c, s.pose), st)
 T("comms", lambda s: comms.reception(c, p, s.pose[:, :2], s.emission, s.chosen), st)

@@ -41,12 +41,9 @@ def _pow2(n: int) -> int:
 
 
 def _below(n):
-    """(lo, hi) uint32 words with bits 0 .. n-1 set; n int32 in [0, 63] (sensing._below
-    per word)."""
-    def word(bits):
-        return jnp.where(bits >= 32, np.uint32(0xFFFFFFFF),
-                         (np.uint32(1) << jnp.minimum(bits, 31).astype(jnp.uint32)) - np.uint32(1))
-    return word(jnp.clip(n, 0, 32)), word(jnp.clip(n - 32, 0, 32))
+    """(lo, hi) uint32 words with bits 0 .. n-1 set; n int32 in [0, 63] (`sensing._below`
+    as two arrays: Triton cannot slice a value)."""
+    return sensing._low_bits(jnp.clip(n, 0, 32)), sensing._low_bits(jnp.clip(n - 32, 0, 32))
 
 
 def _kernel(config: Config, rob_ref, ev_ref, col_ref, out_ref):
@@ -62,31 +59,20 @@ def _kernel(config: Config, rob_ref, ev_ref, col_ref, out_ref):
                  col_ref[k, :] + 1, True) for k in range(m_n)]
                + [(xs[j], ys[j], rr, np.float32(config.robot_height), np.int32(0), False)
                   for j in range(r_n)])
-    climb_max = sensing._row_climb(config).max()
     zero = np.uint32(0)
 
     # One observer per iteration (a loop, not unrolled: a fifth of the code to compile).
     def observer(i, carry):
         x_i, y_i = rob_ref[i, :], rob_ref[r_n + i, :]
         c, s = rob_ref[2 * r_n + i, :], rob_ref[3 * r_n + i, :]
-        ox, oy = x_i + config.camera_offset * c, y_i + config.camera_offset * s
         keys, covers = [], []
         for x, y, radius, top, label, is_event in objects:
-            dx, dy = x - ox, y - oy
-            fwd, left = dx * c + dy * s, dy * c - dx * s
-            dist2 = fwd * fwd + left * left
-            reach = jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0))
-            near = jnp.maximum(jnp.sqrt(dist2) - radius, 0.0)
-            inside = dist2 < radius**2
-            climb = climb_max * fwd / jnp.maximum(jnp.sqrt(dist2), 1e-9)
-            seen = config.camera_z + near * climb <= top
-            if is_event:
-                seen = seen & ~inside
-            else:  # the observer's own body
-                seen = seen & ~((x - x_i) ** 2 + (y - y_i) ** 2 < rr**2)
-            key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label
-            keys.append(jnp.where(seen, key, sensing._NO_HIT))
-            first, last = sensing._span_pixels(config, (fwd, left, dist2, reach, near, inside), radius)
+            circles = sensing._circles_seen_from(config, x_i, y_i, c, s, x, y, radius)
+            # as in camera_masks: an event the camera is inside, the observer's own body
+            excluded = circles[5] if is_event else (x - x_i) ** 2 + (y - y_i) ** 2 < rr**2
+            seen, key = sensing._object_keys(config, circles, top, label, excluded)
+            keys.append(key)
+            first, last = sensing._span_pixels(config, circles, radius)
             (up_lo, up_hi), (bf_lo, bf_hi) = _below(last + 1), _below(first)
             covers.append((jnp.where(seen, up_lo & ~bf_lo, zero), jnp.where(seen, up_hi & ~bf_hi, zero)))
         words = [[jnp.zeros(c.shape, jnp.uint32)] * 2 for _ in range(c_n)]
@@ -151,8 +137,7 @@ def arena_masks(config: Config, poses, events_xy, events_colour):
     events_xy (M, 2), events_colour (M,). Under `vmap` over arenas: `batched_masks`."""
 
     def xla(poses, events_xy, events_colour):
-        return jax.vmap(lambda p: sensing.camera_masks(config, p, poses[:, :2], events_xy,
-                                                       events_colour))(poses)
+        return sensing.arena_camera_masks(config, poses, events_xy, events_colour)
 
     masks = custom_vmap(xla)
 

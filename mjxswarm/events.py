@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config
-from .numerics import argmin_first, chain_all, chain_any, int_sum
+from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, select
 
 
 # Candidate positions drawn per new event; the first one clear of every robot is used.
@@ -32,12 +32,8 @@ def spawn(config: Config, key, robots_xy, shape=()):
     x, y = coordinate(cand >> 16), coordinate(cand & 0xFFFF)
     d2 = (x[..., None] - robots_xy[:, 0]) ** 2 + (y[..., None] - robots_xy[:, 1]) ** 2  # (..., K, R)
     clear = chain_all(d2 >= config.contact_distance**2, axis=-1)               # (..., K)
-    # The first clear candidate, else the first: selects from the last candidate back
-    # (chains, not reductions or gathers: see numerics.py).
-    px, py = x[..., 0], y[..., 0]
-    for k in range(SPAWN_CANDIDATES - 1, -1, -1):
-        px, py = jnp.where(clear[..., k], x[..., k], px), jnp.where(clear[..., k], y[..., k], py)
-    xy = jnp.stack([px, py], axis=-1)
+    pick = first_true(clear, axis=-1)                                          # first clear, else 0
+    xy = jnp.stack([select(x, pick, axis=-1), select(y, pick, axis=-1)], axis=-1)
     # Modulo bias of 2^32 mod C is below 1e-9 for C <= 3.
     colour = (bits[..., SPAWN_CANDIDATES] % config.n_colours).astype(jnp.int32)
     return xy, colour
@@ -64,8 +60,8 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     n_robots = positions.shape[0]
     credit = (worker[None, :] == jnp.arange(n_robots)[:, None]) & done[None, :]   # (R, M)
     colour_1h = events_colour[:, None] == jnp.arange(config.n_colours)            # (M, C)
-    # Integer counts over the events (exact in any order): a chain, not a matmul or a
-    # reduction kernel (numerics.py).
+    # Integer counts over the events (exact in any order), not an integer matmul (slow on
+    # GPUs).
     processed = int_sum(credit[:, :, None] & colour_1h[None], axis=1)  # (R, C)
     new_xy, new_colour = spawn(config, key, positions, events_colour.shape)
     events_xy = jnp.where(done[:, None], new_xy, events_xy)

@@ -34,24 +34,26 @@ def _row_climb(config: Config) -> np.ndarray:
     return (v / f / np.sqrt(1 + (u / f) ** 2)).astype(np.float32)
 
 
-def camera_origin(config: Config, pose):
-    """(..., 2) camera position for poses (..., 3)."""
-    return pose[..., :2] + config.camera_offset * jnp.stack(
-        [jnp.cos(pose[..., 2]), jnp.sin(pose[..., 2])], axis=-1)
-
-
 def _circles(config: Config, pose, centres, radius):
-    """Circles (K, 2), radius (K,) as seen from the camera of pose (..., 3).
-
-    Returns fwd, left (..., K) the centres' forward and leftward offsets in the camera
-    frame (m), dist2 (..., K) their squared distance, reach (..., K) sqrt(D^2 - r^2) (the
-    distance along a tangent ray), near (..., K) D - r (the near side's distance) and
-    inside (..., K) whether the camera is inside. Written out rather than as sums over
-    size-2 axes or a 2x2 matmul, which XLA's CPU backend runs as slow library calls.
-    """
+    """Circles (K, 2), radius (K,) as seen from the camera of pose (..., 3): the
+    outputs of `_circles_seen_from`, each (..., K)."""
     c, s = jnp.cos(pose[..., 2:3]), jnp.sin(pose[..., 2:3])                    # (..., 1)
-    dx = centres[:, 0] - (pose[..., 0:1] + config.camera_offset * c)
-    dy = centres[:, 1] - (pose[..., 1:2] + config.camera_offset * s)
+    return _circles_seen_from(config, pose[..., 0:1], pose[..., 1:2], c, s,
+                              centres[:, 0], centres[:, 1], radius)
+
+
+def _circles_seen_from(config: Config, x, y, c, s, cx, cy, radius):
+    """Circles centred at (cx, cy) with `radius` (m) as seen from the camera of a robot
+    at (x, y) with heading (c, s) = (cos, sin); all arguments broadcast together.
+
+    Returns fwd, left the centres' forward and leftward offsets in the camera frame (m),
+    dist2 their squared distance, reach sqrt(D^2 - r^2) (the distance along a tangent
+    ray), near D - r (the near side's distance) and inside whether the camera is inside.
+    Written out rather than as sums over size-2 axes or a 2x2 matmul, which XLA's CPU
+    backend runs as slow library calls.
+    """
+    dx = cx - (x + config.camera_offset * c)
+    dy = cy - (y + config.camera_offset * s)
     fwd, left = dx * c + dy * s, dy * c - dx * s
     dist2 = fwd * fwd + left * left
     reach = jnp.sqrt(jnp.maximum(dist2 - radius**2, 0.0))
@@ -100,13 +102,33 @@ _NO_HIT = np.int32(2**31 - 1)
 _ZERO = np.uint32(0)
 
 
+def _low_bits(bits):
+    """uint32 words with their `bits` lowest bits set; bits int32 in [0, 32]."""
+    return jnp.where(bits >= 32, np.uint32(0xFFFFFFFF),
+                     (np.uint32(1) << jnp.minimum(bits, 31).astype(jnp.uint32)) - np.uint32(1))
+
+
 def _below(n):
     """64-bit masks with bits 0 .. n-1 set, as (..., 2) uint32 words (lo, hi); n int32
     (...) in [0, 63]. The two words share each operation (one array, not a pair), so
     XLA fuses them as one value."""
-    bits = jnp.clip(n[..., None] - np.array([0, 32], np.int32), 0, 32).astype(jnp.uint32)
-    return jnp.where(bits >= 32, np.uint32(0xFFFFFFFF),
-                     (np.uint32(1) << jnp.minimum(bits, 31)) - np.uint32(1))
+    return _low_bits(jnp.clip(n[..., None] - np.array([0, 32], np.int32), 0, 32))
+
+
+def _object_keys(config: Config, circles, top, label, excluded):
+    """Which objects the camera row sees, and their occlusion keys.
+
+    circles: `_circles_seen_from`'s output; top: the objects' heights (m); label: 0 for
+    a (grey) robot, colour + 1 for an event; excluded: objects not seen whatever their
+    place (the observer's own body, an event the camera is inside). Returns seen (bool)
+    and key (int32: depth in 1/65536 m and label packed, so that equal keys are the same
+    depth and colour; _NO_HIT where unseen)."""
+    fwd, _, dist2, _, near, _ = circles
+    # Ray height at the object: camera_z + near * climb, climb = (v / f) cos(bearing).
+    climb = _row_climb(config).max() * fwd / jnp.maximum(jnp.sqrt(dist2), 1e-9)
+    seen = (config.camera_z + near * climb <= top) & ~excluded
+    key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label
+    return seen, jnp.where(seen, key, _NO_HIT)
 
 
 def _materialise(*arrays):
@@ -149,21 +171,15 @@ def camera_masks(config: Config, pose, robots_xy, events_xy, events_colour):
                           np.full(r, config.robot_height)]).astype(np.float32)
     label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
                              jnp.zeros(r, jnp.int32)])                           # 0 = grey robot
-    circles = _circles(config, pose, centres, radius)
-    fwd, _, dist2, _, near, inside = circles                                    # (..., K)
-    # Ray height at the object: camera_z + near * climb, climb = (v / f) cos(bearing).
-    climb = _row_climb(config).max() * fwd / jnp.maximum(jnp.sqrt(dist2), 1e-9)
-    seen = config.camera_z + near * climb <= top
+    circles = _circles(config, pose, centres, radius)                         # (..., K)
     # A camera inside an event sees nothing of it, as in MuJoCo's (and Webots') renderers,
     # which cull a closed cylinder's inside faces; not a full row of its colour (checked
     # against mujoco.Renderer in tests/test_render.py).
-    seen = seen & ~(inside & (np.arange(m + r) < m))
+    inside_event = circles[5] & (np.arange(m + r) < m)
     own = (robots_xy[:, 0] - pose[..., 0:1]) ** 2 + (robots_xy[:, 1] - pose[..., 1:2]) ** 2
-    seen = seen & ~jnp.concatenate([jnp.zeros(own.shape[:-1] + (m,), bool),
-                                    own < config.robot_radius**2], axis=-1)
-    # Pack (depth in 1/65536 m, label): equal keys are the same depth and colour.
-    key = (jnp.minimum(near, 30.0) * 65536.0).astype(jnp.int32) * 4 + label      # (..., K)
-    key = jnp.where(seen, key, _NO_HIT)
+    is_self = jnp.concatenate([jnp.zeros(own.shape[:-1] + (m,), bool),
+                               own < config.robot_radius**2], axis=-1)
+    seen, key = _object_keys(config, circles, top, label, inside_event | is_self)   # (..., K)
     first, last = _span_pixels(config, circles, radius)
     cover = jnp.where(seen[..., None], _below(last + 1) & ~_below(first), _ZERO)  # (..., K, 2)
     key, cover = _materialise(key, cover)
@@ -304,8 +320,13 @@ def all_stimuli(config: Config, poses, events_xy, events_colour):
         from .camera_kernel import arena_masks
         masks = arena_masks(config, poses, events_xy, events_colour)
     else:
-        masks = jax.vmap(lambda p: camera_masks(config, p, poses[:, :2], events_xy, events_colour))(poses)
+        masks = arena_camera_masks(config, poses, events_xy, events_colour)
     return mask_stimuli(masks, config.camera_width)
+
+
+def arena_camera_masks(config: Config, poses, events_xy, events_colour):
+    """`camera_masks` of every robot of one arena, poses (R, 3): (lo, hi), each (R, C)."""
+    return jax.vmap(lambda p: camera_masks(config, p, poses[:, :2], events_xy, events_colour))(poses)
 
 
 def ir_readings(config: Config, poses):

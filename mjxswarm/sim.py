@@ -137,8 +137,8 @@ def _scan_unroll(batch: int) -> int:
     """Control steps per loop iteration for a batch of `batch` arenas: 4 for large
     batches on GPUs, which spreads the loop's fixed cost per iteration over more steps
     (measured on an H100 at batch 65536: 1.47e8 vs 1.39e8 arena-steps/s), for 2-3x the
-    compile time; 1 elsewhere (at batch 1024 on the H100, 2.11e7 vs 2.07e7: not worth
-    the compile time; on CPUs it gains nothing)."""
+    compile time; 1 elsewhere (at batch 1024 on the H100 about 2.1e7 either way, in
+    separate calls: not worth the compile time; on CPUs it gains nothing)."""
     from .camera_kernel import KERNEL_MIN_BATCH
     return 4 if jax.default_backend() == "gpu" and batch >= KERNEL_MIN_BATCH else 1
 

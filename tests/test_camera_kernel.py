@@ -22,8 +22,8 @@ def _scenes(n, config, seed):
 
 
 def _reference(config, poses, events, colour):
-    return jax.jit(jax.vmap(lambda p, e, c: jax.vmap(
-        lambda q: sensing.camera_masks(config, q, p[:, :2], e, c))(p)))(poses, events, colour)
+    return jax.jit(jax.vmap(lambda p, e, c: sensing.arena_camera_masks(config, p, e, c)))(
+        poses, events, colour)
 
 
 def test_kernel_equals_camera_masks_bit_for_bit():
