@@ -43,6 +43,8 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from .config import PARAM_NAMES
+
 __all__ = ["Claim", "CLAIMS", "KINDS", "ALPHA", "EQUIVALENCE_MARGIN", "STRONG_EFFECT",
            "check_claim", "evaluate", "compare_settings", "load_results", "sweeps_needed",
            "format_report", "main"]
@@ -398,7 +400,7 @@ def compare_settings(ours: pd.DataFrame, theirs: pd.DataFrame,
     return pd.DataFrame(rows)
 
 
-MODELS = ("default", "reference")
+MODELS = ("default", "reference", "calibrated")
 
 
 def model_config(config, model: str, changes: Mapping | None = None):
@@ -409,16 +411,35 @@ def model_config(config, model: str, changes: Mapping | None = None):
     from .config import Config
     if model not in MODELS:
         raise ValueError(f"model={model!r} is not one of {MODELS}")
-    if model == "reference":
-        ref, base = dataclasses.asdict(Config.reference()), dataclasses.asdict(Config())
-        config = config.replace(**{k: v for k, v in ref.items() if v != base[k]})
+    if model != "default":
+        model_cfg = Config.reference() if model == "reference" else Config.calibrated()
+        ref, base = dataclasses.asdict(model_cfg), dataclasses.asdict(Config())
+        moved = {k: v for k, v in ref.items() if v != base[k]}
+        if config.n_robots != 5 or config.arena_size < 1.4:
+            # the world file places five robots; other swarms start on the spawn grid
+            moved.pop("start_poses", None)
+        config = config.replace(**moved)
     return config.replace(**dict(changes or {}))
+
+
+def model_params(model: str, changes: Mapping | None = None) -> dict:
+    """Params values set on every setting of a sweep for `model`, then `changes`: the
+    calibrated model's values (`calibrate.CALIBRATED_PARAMS`); none for the others."""
+    if model not in MODELS:
+        raise ValueError(f"model={model!r} is not one of {MODELS}")
+    from .calibrate import CALIBRATED_PARAMS
+    out = dict(CALIBRATED_PARAMS) if model == "calibrated" else {}
+    out.update(changes or {})
+    for k in out:
+        if k not in PARAM_NAMES:
+            raise ValueError(f"params: {k!r} is not a Params field; allowed {PARAM_NAMES}")
+    return out
 
 
 def load_results(results: Path, names: Sequence[str], *, run_missing: bool = True,
                  runs: int | None = None, seed: int | None = None, model: str = "default",
-                 config_changes: Mapping | None = None, quiet: bool = False
-                 ) -> dict[str, pd.DataFrame]:
+                 config_changes: Mapping | None = None, param_changes: Mapping | None = None,
+                 quiet: bool = False) -> dict[str, pd.DataFrame]:
     """Run tables by sweep name from RESULTS/<name>/runs.parquet; a missing one is run
     first (`sweeps/<name>.toml` with `model`'s choices, written there) when run_missing,
     else left out. If RESULTS itself holds runs.parquet it is taken as the paper sweep's
@@ -438,6 +459,10 @@ def load_results(results: Path, names: Sequence[str], *, run_missing: bool = Tru
         path = folders[name] / "runs.parquet"
         sw = msweep.load(msweep.resolve_file(name), runs=runs, seed=seed)
         sw = dataclasses.replace(sw, config=model_config(sw.config, model, config_changes))
+        set_params = model_params(model, param_changes)
+        if set_params:
+            sw = dataclasses.replace(sw, params=sw.params.replace(
+                **{k: np.full(sw.n_settings, v, np.float32) for k, v in set_params.items()}))
         if not path.is_file():
             if not run_missing:
                 continue
@@ -456,7 +481,12 @@ def load_results(results: Path, names: Sequence[str], *, run_missing: bool = Tru
                         f"{folders[name]} was made with other settings than asked "
                         f"(config fields {diff}, seed {made.get('seed')} vs {sw.seed}); "
                         "pass another RESULTS folder or --model/--seed to match it")
-        out[name] = pd.read_parquet(path)
+        df = pd.read_parquet(path)
+        for k, v in set_params.items():
+            if k not in df or not np.all(df[k].to_numpy(np.float32) == np.float32(v)):
+                raise ValueError(f"{folders[name]} was made with other Params than asked "
+                                 f"({k} = {v!r} wanted); pass another RESULTS folder")
+        out[name] = df
     return out
 
 
@@ -546,7 +576,8 @@ def _write_atomic(path: Path, text: str) -> None:
 
 def run(results="results", *, out=None, run_missing: bool = True, runs: int | None = None,
         seed: int | None = None, model: str = "default", config_changes: Mapping | None = None,
-        sweeps: Sequence[str] | None = None, n_boot: int = 200, quiet: bool = False) -> dict:
+        param_changes: Mapping | None = None, sweeps: Sequence[str] | None = None,
+        n_boot: int = 200, quiet: bool = False) -> dict:
     """The whole report: loads (or runs) the sweeps the claims need under `results`,
     tests every claim on them and on the original's runs, compares the 18 settings with
     the original's, writes claims.csv, claims.md and settings.csv to `out` (default
@@ -555,7 +586,8 @@ def run(results="results", *, out=None, run_missing: bool = True, runs: int | No
     results = Path(results)
     names = sweeps_needed() if sweeps is None else tuple(sweeps)
     tables = load_results(results, names, run_missing=run_missing, runs=runs, seed=seed,
-                          model=model, config_changes=config_changes, quiet=quiet)
+                          model=model, config_changes=config_changes,
+                          param_changes=param_changes, quiet=quiet)
     if "paper" not in tables:
         raise FileNotFoundError(f"{results}: no paper sweep (runs.parquet) found; run "
                                 "`python -m mjxswarm.sweep` or drop --no-run")

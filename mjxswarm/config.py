@@ -31,6 +31,8 @@ IR_LUT_VALUE = (4095.0, 2133.0, 1466.0, 601.0, 384.0, 235.0, 158.0, 120.0, 104.0
 IR_WORLD_DISTANCE = (0.0, 0.05)
 IR_WORLD_VALUE = (3800.0, 300.0)
 IR_TABLES = ("design", "world")
+START_POSES = ("random", "world")
+WHEEL_NOISES = ("none", "slip")
 # e-puck IR headings from the front, counter-clockwise positive (rad): ps0..ps7.
 IR_HEADINGS = (-0.30, -0.80, -1.57, -2.64, 2.64, 1.57, 0.80, 0.30)
 # Braitenberg weights of the reference controller: right wheel W[0:8], left W[8:16].
@@ -119,6 +121,8 @@ class Config:
     adapt_on: str = "credit"         # thresholds move on an event's credit or on FSM transitions ("fsm", code)
     ir_table: str = "design"         # IR look-up table: DESIGN.md's Webots e-puck table, or the world file's ("world")
     ir_bias: float = 67.0            # subtracted from IR readings in avoidance: free space (67) gives no turn; code: 300
+    start_poses: str = "random"      # robots' poses at each run start: "random" (spawn grid) or "world" (the world file's five)
+    wheel_noise: str = "none"        # "slip": each wheel's speed times U(1 - wheel_slip, 1 + wheel_slip) each step (Webots' slipNoise)
 
     def __post_init__(self) -> None:
         for name in ("n_robots", "n_events", "n_colours", "camera_width", "camera_height",
@@ -167,6 +171,12 @@ class Config:
         _check(isinstance(self.work_per_robot, bool), "work_per_robot", self.work_per_robot,
                "True or False")
         _check(self.emission in EMISSIONS, "emission", self.emission, f"one of {EMISSIONS}")
+        _check(self.start_poses in START_POSES, "start_poses", self.start_poses, f"one of {START_POSES}")
+        _check(self.start_poses != "world" or (self.n_robots == 5 and self.arena_size >= 1.4),
+               "start_poses", self.start_poses,
+               f"'world' only with n_robots = 5 and arena_size >= 1.4 m (the world file's five poses "
+               f"at (0, 0) and (+-0.6, +-0.6) m; got n_robots={self.n_robots}, arena_size={self.arena_size})")
+        _check(self.wheel_noise in WHEEL_NOISES, "wheel_noise", self.wheel_noise, f"one of {WHEEL_NOISES}")
         for name in ("spec_floor", "zero_threshold_responds", "chain_runs", "spawn_clear"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "True or False")
         _check(isinstance(self.spawn_margin, (int, float)) and not isinstance(self.spawn_margin, bool)
@@ -207,12 +217,27 @@ class Config:
         emissions as the controller sends and averages them, a threshold <= 0 always
         responding, the runs of a setting chained (controllers never restarted); and from the world file a camera of 1.1 rad
         mounted 0.035 m ahead, IR sensors reading 3800 at contact and 300 from 0.05 m on,
-        300 subtracted in avoidance. Sources in docs/model.md §9b."""
+        300 subtracted in avoidance, and the five robots' start poses (put back at every
+        run's start). Sources in docs/model.md §9b."""
         values = dict(arena_size=2.0, spawn_margin=0.05, work_per_robot=True, camera_period=8,
                       choice="ordered", stimulus_cap="camera", adapt_on="fsm", emission="sticky",
                       zero_threshold_responds=True, chain_runs=True, spawn_clear=False,
-                      camera_fov=1.1, camera_offset=0.035, ir_table="world", ir_bias=300.0)
-        return cls(**{**values, **changes})
+                      camera_fov=1.1, camera_offset=0.035, ir_table="world", ir_bias=300.0,
+                      start_poses="world")
+        merged = {**values, **changes}
+        if "start_poses" not in changes and (merged.get("n_robots", 5) != 5
+                                             or merged["arena_size"] < 1.4):
+            merged["start_poses"] = "random"   # the world file places exactly five robots
+        return cls(**merged)
+
+    @classmethod
+    def calibrated(cls, **changes: Any) -> "Config":
+        """`Config.reference()` plus the choices neither the paper nor the original code
+        fixes, set by the calibration against the original's runs (`mjxswarm.calibrate`,
+        sweeps/pso_calibrate.toml, docs/fidelity.md): Webots' wheel slip noise (the
+        world asks for the Enki 2-D plugin, which the repository does not ship; without
+        it Webots runs its kinematic mode with slipNoise, Params.wheel_slip)."""
+        return cls.reference(**{**dict(wheel_noise="slip"), **changes})
 
 
 # Params: (name, default, lower bound, upper bound, allow inf, doc). Bounds are inclusive;
@@ -240,6 +265,8 @@ _PARAM_SPEC = (
      "unsuccessful S1 steps before a colour may be chosen (control steps); 19 in the code of figs. 9/10"),
     ("spawn_side_share", 0.5, 0.0, 1.0, False,
      "share of new events placed in the left half of the arena; 0.5 = uniform"),
+    ("wheel_slip", 0.1, 0.0, 1.0, False,
+     "relative wheel-speed noise when Config.wheel_noise = 'slip' (Webots' slipNoise, default 0.1)"),
 )
 PARAM_NAMES = tuple(s[0] for s in _PARAM_SPEC)
 PARAM_DOCS = {s[0]: s[5] for s in _PARAM_SPEC}

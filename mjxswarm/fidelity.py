@@ -22,7 +22,7 @@ from typing import Sequence
 import pandas as pd
 
 from . import claims
-from .config import Config
+from .config import Config, Params
 
 __all__ = ["Variant", "load_variants", "sensitivity", "main"]
 
@@ -35,6 +35,7 @@ class Variant:
     description: str
     model: str
     config: dict
+    params: dict = dataclasses.field(default_factory=dict)
 
 
 def load_variants(path) -> tuple[dict, list[Variant]]:
@@ -51,9 +52,10 @@ def load_variants(path) -> tuple[dict, list[Variant]]:
     out = []
     for i, v in enumerate(data.get("variants", [])):
         where = f"{path}: variants[{i}]"
-        bad = set(v) - {"name", "description", "model", "config"}
+        bad = set(v) - {"name", "description", "model", "config", "params"}
         if bad:
-            raise ValueError(f"{where}: unknown keys {sorted(bad)}: allowed name, description, model, config")
+            raise ValueError(f"{where}: unknown keys {sorted(bad)}: allowed name, description, "
+                             "model, config, params")
         if not isinstance(v.get("name"), str) or not v["name"] or "/" in v["name"]:
             raise ValueError(f"{where}.name = {v.get('name')!r}: allowed a non-empty name without '/'")
         model = v.get("model", "default")
@@ -67,7 +69,13 @@ def load_variants(path) -> tuple[dict, list[Variant]]:
             claims.model_config(Config(), model, cfg)
         except (TypeError, ValueError) as e:
             raise ValueError(f"{where}.config: {e}") from None
-        out.append(Variant(v["name"], v.get("description", ""), model, cfg))
+        prm = dict(v.get("params", {}))
+        try:
+            claims.model_params(model, prm)
+            Params(**prm)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{where}.params: {e}") from None
+        out.append(Variant(v["name"], v.get("description", ""), model, cfg, prm))
     if not out:
         raise ValueError(f"{path}: no [[variants]]")
     names = [v.name for v in out]
@@ -132,7 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for i, v in enumerate(variants, 1):
             print(f"[{i}/{len(variants)}] {v.name}: {v.description}", flush=True)
             reports[v.name] = claims.run(
-                out / v.name, model=v.model, config_changes=v.config, seed=seed, runs=runs,
+                out / v.name, model=v.model, config_changes=v.config, param_changes=v.params,
+                seed=seed, runs=runs,
                 sweeps=None if a.all_sweeps else ("paper",), n_boot=a.boot, quiet=True)
             k, m = claims.count(reports[v.name]["ours"])
             print(f"    {k} of {m} claims hold", flush=True)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import os
 from typing import Any, Callable, NamedTuple, Sequence
 
@@ -17,6 +18,19 @@ from .physics import backend
 from .state import S1, S2, S3, SimState
 
 
+def _world_poses() -> np.ndarray:
+    """The five e-pucks of the original's world file (webots/worlds/project_threshold.wbt):
+    Webots translation (x, z) and rotation alpha about +y, forward (-sin alpha, -cos alpha);
+    here (x, -z) with the heading atan2(cos alpha, -sin alpha). (5, 3) float32."""
+    webots = [(0.6, -0.6, -1.18781), (0.0, 0.0, 25.6404), (0.6, 0.6, 22.5369),
+              (-0.6, -0.6, 7.28915), (-0.6, 0.6, 2.39491)]
+    return np.array([(x, -z, math.atan2(math.cos(a), -math.sin(a))) for x, z, a in webots],
+                    np.float32)
+
+
+WORLD_POSES = _world_poses()
+
+
 def reset(config: Config, params: Params, key: jax.Array) -> SimState:
     """Initial state of one arena: robots on distinct cells of a spawn grid (jittered,
     random headings, so they never overlap), events uniform, everyone in S1."""
@@ -29,6 +43,9 @@ def reset(config: Config, params: Params, key: jax.Array) -> SimState:
     xy = corner + margin + jax.random.uniform(k_jitter, (config.n_robots, 2)) * (cell - 2 * margin)
     heading = jax.random.uniform(k_heading, (config.n_robots,), minval=-jnp.pi, maxval=jnp.pi)
     pose = jnp.concatenate([xy, heading[:, None]], axis=-1).astype(jnp.float32)
+    if config.start_poses == "world":   # the original's supervisor puts them back every run
+        pose = jnp.asarray(WORLD_POSES)
+        xy = pose[:, :2]
     ev_xy, ev_colour = events.spawn(config, k_events, xy, (config.n_events,),
                                    params.spawn_side_share)
     r, c = config.n_robots, config.n_colours
@@ -116,6 +133,9 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
     # act + physics
     target = jnp.where(chosen >= 0, _take(centre, chosen), (w - 1) / 2.0)
     wheels = controller.wheel_speeds(config, params, fsm, target, ir)
+    if config.wheel_noise == "slip":   # Webots' kinematic mode: slipNoise per wheel per step
+        wheels = wheels * (1.0 + params.wheel_slip * jax.random.uniform(
+            jax.random.fold_in(k_choice, 1), wheels.shape, minval=-1.0, maxval=1.0))
     physics, pose = backend(config).step(config, state.physics, wheels)
     step_x, step_y = pose[:, 0] - state.pose[:, 0], pose[:, 1] - state.pose[:, 1]
     moved = jnp.sqrt(step_x * step_x + step_y * step_y)                      # (R,) m

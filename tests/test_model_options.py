@@ -192,3 +192,36 @@ def test_spawn_clear_off_places_events_on_robots_too():
         else:   # the contact discs' share of the spawn square
             share = 3 * np.pi * cfg.contact_distance**2 / (2 * (cfg.arena_size / 2 - cfg.spawn_margin)) ** 2
             assert inside == pytest.approx(share, rel=0.15)
+
+
+def test_world_start_poses_put_the_five_robots_where_the_world_file_does():
+    cfg = Config(arena_size=2.0, horizon_s=0.64, start_poses="world")
+    for run in range(3):     # every run starts there, whatever its key
+        pose = np.asarray(mjxswarm.reset(cfg, Params(), mjxswarm.run_key(0, 0, run)).pose)
+        np.testing.assert_allclose(pose[:, :2], [[0.6, 0.6], [0, 0], [0.6, -0.6], [-0.6, 0.6],
+                                                 [-0.6, -0.6]], atol=1e-6)
+    # epuck_1's rotation -1.18781 about Webots' +y: forward (-sin a, -cos a) in (x, z),
+    # = (0.9276, -0.3737), i.e. (0.9276, 0.3737) here (y = -z)
+    assert abs(pose[0, 2] - np.arctan2(0.3737, 0.9276)) < 1e-4
+    random = np.asarray(mjxswarm.reset(cfg.replace(start_poses="random"), Params(),
+                                       mjxswarm.run_key(0, 0, 0)).pose)
+    assert not np.allclose(random[:, :2], pose[:, :2])
+    with pytest.raises(ValueError, match="start_poses"):
+        Config(n_robots=6, start_poses="world")
+    with pytest.raises(ValueError, match="start_poses.*one of"):
+        Config(start_poses="grid")
+
+
+def test_wheel_slip_noise_perturbs_the_wheels_and_zero_slip_changes_nothing():
+    cfg = Config(**SMALL, horizon_s=3.2)
+    params = Params(theta=3.0)
+    none = _trajectory(cfg, params)
+    zero = _trajectory(cfg.replace(wheel_noise="slip"), params.replace(wheel_slip=0.0))
+    np.testing.assert_array_equal(np.asarray(none.pose), np.asarray(zero.pose))   # no other draw moves
+    slip = _trajectory(cfg.replace(wheel_noise="slip"), params.replace(wheel_slip=0.1))
+    ratio = np.asarray(slip.wheels) / np.where(np.asarray(none.wheels) == 0, 1, np.asarray(none.wheels))
+    first = ratio[0]          # the same commands at step 0, then the paths part
+    assert np.all((first >= 0.9 - 1e-6) & (first <= 1.1 + 1e-6)) and np.any(np.abs(first - 1) > 1e-3)
+    assert not np.allclose(np.asarray(slip.pose), np.asarray(none.pose))
+    with pytest.raises(ValueError, match="wheel_noise"):
+        Config(wheel_noise="gaussian")

@@ -1,0 +1,316 @@
+"""Calibration of the model's open choices against the original project's own runs:
+`python -m mjxswarm.calibrate [FILE] [--out DIR] [--seed S] [--runs N]`.
+
+The original code (Bromind/DIS) fixes most of what the paper's text leaves open
+(`Config.reference()`, docs/fidelity.md). What neither fixes is calibrated here with
+mjxswarm's own PSO: continuous choices are `Params` fields searched in a box (one value for
+every setting), discrete ones are enumerated (each combination gets its own PSO), on one seed;
+the claims report is then run on seeds the calibration never saw (`python -m
+mjxswarm.fidelity`, `sweeps/fidelity.toml`).
+
+The objective, `fidelity_loss`, is a function users can call: for each candidate, the 18
+paper settings are simulated (`runs` runs each, chained where the Config says so, the same
+run keys for every candidate so that candidates differ only by their values), and compared
+with the original's runs setting by setting as in the claims report, by
+z = (mean ours - mean theirs) / sqrt(sem_ours^2 + sem_theirs^2) on N/T and on d/N. The loss
+is the mean over the 36 (setting, metric) pairs of min(|z|, cap): a smooth, bounded stand-in
+for "settings agree (|z| < 2)" that one outlier cannot dominate. Lower is better; 0 is a
+perfect match of every mean.
+
+FILE (default `sweeps/pso_calibrate.toml`) gives `model` ("default" or "reference"), Config
+`[config]` changes, `seed`, `runs`, `[search]` (Params field = [low, high]), `[[choices]]`
+(name, param, values, optional labels the choice applies to), and `[pso]` (particles,
+iterations, final_candidates, final_evaluations). Writes OUT/calibration.json (every
+combination's best values, loss, settings agreeing, convergence), OUT/calibration.md and
+OUT/manifest.json.
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import claims, original, presets
+from .config import PARAM_NAMES, Config, Params
+
+__all__ = ["PAPER_LABELS", "CALIBRATED_PARAMS", "Choice", "fidelity_loss", "load_file",
+           "calibrate", "main"]
+
+# The calibrated model's Params values (`Config.calibrated()` with these on every setting;
+# claims/fidelity model "calibrated"): from `python -m mjxswarm.calibrate` on its file's
+# seed, docs/fidelity.md "Calibration" gives the run.
+CALIBRATED_PARAMS = {"wheel_slip": 0.1}
+
+PAPER_LABELS = tuple(f"{f}{c}" for f, cs in (("3", "abcdef"), ("5", "abcd"), ("7", "abcd"),
+                                             ("9", "abcd")) for c in cs)
+METRICS = (claims.NT, claims.DN)
+
+
+class Choice(tuple):
+    """A discrete open choice: (name, param, values, labels); labels () = every setting."""
+    __slots__ = ()
+
+    def __new__(cls, name: str, param: str, values: Sequence[float], labels: Sequence[str] = ()):
+        return super().__new__(cls, (name, param, tuple(float(v) for v in values), tuple(labels)))
+
+    name = property(lambda s: s[0])
+    param = property(lambda s: s[1])
+    values = property(lambda s: s[2])
+    labels = property(lambda s: s[3])
+
+
+def _original_stats(labels: Sequence[str]) -> dict[str, np.ndarray]:
+    """Per metric: (L, 3) arrays of the original's mean, variance (ddof 1) and run count."""
+    runs = original.load()
+    out = {}
+    for m in METRICS:
+        rows = []
+        for label in labels:
+            x = runs.loc[runs["label"].astype(str) == label, m].to_numpy(np.float64)
+            if len(x) < 2:
+                raise ValueError(f"labels: the original project has {len(x)} runs of {label!r}; "
+                                 f"allowed the paper's settings {PAPER_LABELS}")
+            rows.append((x.mean(), x.var(ddof=1), len(x)))
+        out[m] = np.array(rows)
+    return out
+
+
+def z_scores(ours: Mapping[str, np.ndarray], theirs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """z of our runs against the original's per setting: ours[metric] (..., L, K) run values,
+    theirs[metric] (L, 3) from `_original_stats`. Returns (..., L) per metric."""
+    out = {}
+    for m in METRICS:
+        x = np.asarray(ours[m], np.float64)
+        k = x.shape[-1]
+        with np.errstate(invalid="ignore"):
+            mean, var = x.mean(-1), x.var(-1, ddof=1)
+        t_mean, t_var, t_n = theirs[m][:, 0], theirs[m][:, 1], theirs[m][:, 2]
+        se = np.sqrt(var / k + t_var / t_n)
+        out[m] = np.where(se > 0, (mean - t_mean) / np.where(se > 0, se, 1.0), 0.0)
+    return out
+
+
+def _check_names(names: Sequence[str], what: str) -> None:
+    for n in names:
+        if n not in PARAM_NAMES:
+            raise ValueError(f"{what}: {n!r} is not a Params field; allowed {PARAM_NAMES}")
+
+
+def fidelity_loss(config: Config, names: Sequence[str], values: Any, *, seed: int = 1,
+                  runs: int = 40, labels: Sequence[str] = PAPER_LABELS, cap: float = 4.0,
+                  overrides: Sequence[tuple[str, float, Sequence[str]]] = (),
+                  return_details: bool = False):
+    """Loss of each candidate against the original project's runs (module docstring).
+
+    config: the model (e.g. `Config.reference()`); names: D Params fields; values (P, D)
+    their candidate values, one row per candidate, the same value for every setting;
+    overrides: (param, value, labels) set on those settings (labels () = all) before the
+    candidate's values, for enumerated choices. Runs `runs` runs of each setting in `labels`
+    (run keys from `seed`, identical across candidates). Returns the loss (P,) (lower is
+    better), and with return_details=True also {"z": {metric: (P, L)}, "agree": (P,)
+    settings with |z| < 2 on both metrics, "means": {metric: (P, L)}}.
+    """
+    from .sim import _evaluate, _evaluate_chained, run_key
+    _check_names(names, "names")
+    values = np.atleast_2d(np.asarray(values, np.float64))
+    if values.shape[1] != len(names):
+        raise ValueError(f"values has shape {values.shape}: allowed (P, {len(names)}), one "
+                         f"column per name {tuple(names)}")
+    if not isinstance(runs, (int, np.integer)) or runs < 2:
+        raise ValueError(f"runs={runs!r} is out of range: allowed an integer >= 2 (a z-score "
+                         "needs a spread)")
+    if not (isinstance(cap, (int, float)) and cap > 0):
+        raise ValueError(f"cap={cap!r} is out of range: allowed a number > 0")
+    labels = tuple(labels)
+    theirs = _original_stats(labels)
+    base = [presets.get("fig" + l).params for l in labels]
+    for param, value, only in overrides:
+        _check_names([param], "overrides")
+        base = [p.replace(**{param: value}) if not only or l in only else p
+                for p, l in zip(base, labels)]
+    settings = [b.replace(**{n: float(v) for n, v in zip(names, row)})
+                for row in values for b in base]
+    params = Params.stack(settings)
+    n_set = len(labels)
+    keys = jnp.stack([jnp.stack([run_key(seed, i, r) for r in range(runs)]) for i in range(n_set)])
+    keys = jnp.tile(keys, (len(values), 1, 1))                        # (P * L, K, 2)
+    if config.chain_runs:
+        m = _evaluate_chained(config, params, keys)
+        ours = {k: np.asarray(m[k]).reshape(len(values), n_set, runs) for k in METRICS}
+    else:
+        flat = jax.tree_util.tree_map(lambda a: np.repeat(np.asarray(a), runs, axis=0), params)
+        m = _evaluate(config, flat, keys.reshape(-1, keys.shape[-1]))
+        ours = {k: np.asarray(m[k]).reshape(len(values), n_set, runs) for k in METRICS}
+    z = z_scores(ours, theirs)
+    # a setting with no task in some run has no finite d/N: counted as a full miss (cap)
+    capped = [np.where(np.isfinite(z[k]), np.minimum(np.abs(z[k]), cap), cap) for k in METRICS]
+    loss = np.mean(capped, axis=(0, 2))
+    if not return_details:
+        return loss
+    agree = np.all([np.abs(z[k]) < 2 for k in METRICS], axis=0).sum(-1)
+    return loss, {"z": z, "agree": agree, "means": {k: ours[k].mean(-1) for k in METRICS}}
+
+
+def load_file(path) -> dict:
+    """The calibration file as a dict with checked fields (ValueError naming file and field)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ValueError(f"{path}: {e}") from None
+    allowed = {"name", "description", "model", "config", "seed", "runs", "search", "choices", "pso"}
+    unknown = set(data) - allowed
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {sorted(unknown)}: allowed {sorted(allowed)}")
+    model = data.get("model", "reference")
+    config = claims.model_config(Config(), model, data.get("config", {}))
+    search = data.get("search", {})
+    if not search:
+        raise ValueError(f"{path}: [search] is empty: give at least one Params field = [low, high]")
+    _check_names(search, f"{path}: [search]")
+    bounds = []
+    for n, b in search.items():
+        if not (isinstance(b, list) and len(b) == 2 and all(isinstance(v, (int, float)) for v in b)
+                and b[0] < b[1]):
+            raise ValueError(f"{path}: search.{n} = {b!r}: allowed [low, high] with low < high")
+        Params(**{n: b[0]}), Params(**{n: b[1]})      # inside the field's own bounds
+        bounds.append((float(b[0]), float(b[1])))
+    choices = []
+    for i, c in enumerate(data.get("choices", [])):
+        where = f"{path}: choices[{i}]"
+        bad = set(c) - {"name", "param", "values", "labels", "description"}
+        if bad:
+            raise ValueError(f"{where}: unknown keys {sorted(bad)}")
+        _check_names([c.get("param")], f"{where}.param")
+        if c["param"] in search:
+            raise ValueError(f"{where}.param = {c['param']!r} is also searched in [search]")
+        vals = c.get("values")
+        if not (isinstance(vals, list) and vals):
+            raise ValueError(f"{where}.values = {vals!r}: allowed a non-empty list of numbers")
+        for v in vals:
+            Params(**{c["param"]: v})
+        labs = c.get("labels", [])
+        for l in labs:
+            if l not in PAPER_LABELS:
+                raise ValueError(f"{where}.labels: {l!r} is not one of {PAPER_LABELS}")
+        choices.append(Choice(c.get("name", c["param"]), c["param"], vals, labs))
+    pso = dict(particles=8, iterations=8, final_candidates=3, final_evaluations=1)
+    for k, v in data.get("pso", {}).items():
+        if k not in pso:
+            raise ValueError(f"{path}: pso.{k}: unknown; allowed {sorted(pso)}")
+        if not (isinstance(v, int) and not isinstance(v, bool) and v >= (1 if k != "final_candidates" else 0)):
+            raise ValueError(f"{path}: pso.{k} = {v!r}: allowed an integer >= 1")
+        pso[k] = v
+    return dict(name=data.get("name", path.stem), description=data.get("description", ""),
+                model=model, config_changes=data.get("config", {}), config=config,
+                seed=int(data.get("seed", 1)), runs=int(data.get("runs", 40)),
+                names=tuple(search), bounds=bounds, choices=choices, pso=pso)
+
+
+def calibrate(spec: Mapping, *, seed: int | None = None, runs: int | None = None,
+              labels: Sequence[str] = PAPER_LABELS, progress=print) -> list[dict]:
+    """One PSO per combination of the enumerated choices (module docstring). Returns one
+    dict per combination: choices, best values, loss, settings agreeing, convergence."""
+    from .pso import minimize
+    seed = spec["seed"] if seed is None else seed
+    runs = spec["runs"] if runs is None else runs
+    names, config = spec["names"], spec["config"]
+    lo = np.array([b[0] for b in spec["bounds"]])
+    hi = np.array([b[1] for b in spec["bounds"]])
+    combos = list(itertools.product(*[c.values for c in spec["choices"]])) or [()]
+    out = []
+    for ci, combo in enumerate(combos, 1):
+        overrides = [(c.param, v, c.labels) for c, v in zip(spec["choices"], combo)]
+        chosen = {c.name: v for c, v in zip(spec["choices"], combo)}
+        progress(f"[{ci}/{len(combos)}] choices {chosen or '(none)'}: PSO over {', '.join(names)}, "
+                 f"{spec['pso']['particles']} particles x {spec['pso']['iterations']} iterations, "
+                 f"{len(labels)} settings x {runs} runs each (seed {seed})")
+        t0 = time.perf_counter()
+
+        def f(x):
+            return fidelity_loss(config, names, x, seed=seed, runs=runs, labels=labels,
+                                 overrides=overrides)
+
+        def cb(t, state):
+            progress(f"    iteration {t + 1}/{spec['pso']['iterations']}: best loss "
+                     f"{float(state.best_f[0]):.3f} at {np.round(np.asarray(state.best_x), 4).tolist()} "
+                     f"({time.perf_counter() - t0:.0f} s)")
+        res = minimize(f, (lo, hi), particles=spec["pso"]["particles"],
+                       iterations=spec["pso"]["iterations"], seed=seed,
+                       final_candidates=spec["pso"]["final_candidates"],
+                       final_evaluations=spec["pso"]["final_evaluations"], callback=cb)
+        loss, det = fidelity_loss(config, names, np.asarray(res.x)[None], seed=seed, runs=runs,
+                                  labels=labels, overrides=overrides, return_details=True)
+        out.append({"choices": chosen, "values": dict(zip(names, map(float, res.x))),
+                    "loss": float(loss[0]), "settings_agree": int(det["agree"][0]),
+                    "settings": len(labels), "history": [float(h) for h in res.history],
+                    "z": {m: dict(zip(labels, map(float, det["z"][m][0]))) for m in METRICS},
+                    "evaluations": int(res.nfev), "seconds": time.perf_counter() - t0})
+        progress(f"    best: {out[-1]['values']}, loss {out[-1]['loss']:.3f}, "
+                 f"{out[-1]['settings_agree']} of {len(labels)} settings agree on seed {seed}")
+    return out
+
+
+def format_markdown(results: Sequence[dict], spec: Mapping, seed: int, runs: int) -> str:
+    names = spec["names"]
+    head = ("| choices | " + " | ".join(names) + " | loss | settings agree | evaluations |\n|"
+            + "---|" * (len(names) + 4))
+    rows = [head]
+    for r in sorted(results, key=lambda r: r["loss"]):
+        ch = ", ".join(f"{k} = {v:g}" for k, v in r["choices"].items()) or "–"
+        rows.append(f"| {ch} | " + " | ".join(f"{r['values'][n]:.4g}" for n in names)
+                    + f" | {r['loss']:.3f} | {r['settings_agree']} of {r['settings']} | {r['evaluations']} |")
+    rows.append(f"\nmodel {spec['model']} with {spec['config_changes'] or 'no changes'}; seed {seed}, "
+                f"{runs} runs per setting; loss = mean over (setting, metric) of min(|z|, 4)")
+    return "\n".join(rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from . import io
+    from .sweep import sweeps_dir
+    p = argparse.ArgumentParser(prog="python -m mjxswarm.calibrate", description=__doc__.split("\n\n")[0])
+    p.add_argument("file", nargs="?", help="calibration file (default sweeps/pso_calibrate.toml)")
+    p.add_argument("--out", default="results/calibration", help="output folder")
+    p.add_argument("--seed", type=int, help="seed of the calibration runs (default: the file's)")
+    p.add_argument("--runs", type=int, help="runs per setting (default: the file's)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing calibration.json")
+    a = p.parse_args(argv)
+    try:
+        path = Path(a.file) if a.file else sweeps_dir() / "pso_calibrate.toml"
+        spec = load_file(path)
+        seed = spec["seed"] if a.seed is None else a.seed
+        runs = spec["runs"] if a.runs is None else a.runs
+        out = Path(a.out)
+        if (out / "calibration.json").exists() and not a.overwrite:
+            raise ValueError(f"{out / 'calibration.json'} exists: pass --overwrite to replace it, "
+                             "or choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        results = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True))
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    best = min(results, key=lambda r: r["loss"])
+    io.atomic_write_json(out / "calibration.json", {
+        "file": str(path), "model": spec["model"], "config_changes": spec["config_changes"],
+        "seed": seed, "runs": runs, "search": dict(zip(spec["names"], spec["bounds"])),
+        "pso": spec["pso"], "results": results, "best": best})
+    md = format_markdown(results, spec, seed, runs)
+    io.atomic_write_text(out / "calibration.md", md + "\n")
+    io.atomic_write_json(out / "manifest.json", io.manifest(kind="calibration", file=str(path),
+                                                            seed=seed, runs=runs))
+    print(md)
+    print(f"\nwrote {out / 'calibration.json'}, {out / 'calibration.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

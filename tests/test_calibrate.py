@@ -1,0 +1,65 @@
+"""The calibration against the original's runs (mjxswarm.calibrate): its z-scores are the
+claims report's, its file is checked where it enters, and its loss ranks candidates."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mjxswarm import calibrate, claims, original
+from mjxswarm.config import Config
+
+
+def test_z_scores_equal_the_claims_reports_per_setting_z():
+    labels = ("3a", "5b", "9d")
+    rng = np.random.default_rng(0)
+    ours = {m: rng.normal(10.0 if m == claims.NT else 0.4, 1.0, (len(labels), 40)) for m in calibrate.METRICS}
+    z = calibrate.z_scores(ours, calibrate._original_stats(labels))
+    table = pd.DataFrame([{"label": l, "run": r, **{m: ours[m][i, r] for m in ours}}
+                          for i, l in enumerate(labels) for r in range(40)])
+    theirs = original.load()
+    ref = claims.compare_settings(table, theirs[theirs.label.isin(labels)]).set_index("label")
+    for m in calibrate.METRICS:
+        np.testing.assert_allclose(z[m], ref.loc[list(labels), f"{m}_z"], rtol=1e-10)
+    # the original's own runs against themselves: z = 0 everywhere, so loss 0
+    own = {m: np.stack([theirs.loc[theirs.label == l, m].to_numpy() for l in labels])
+           for m in calibrate.METRICS}
+    z0 = calibrate.z_scores(own, calibrate._original_stats(labels))
+    assert all(np.allclose(z0[m], 0.0) for m in z0)
+
+
+def test_the_shipped_calibration_file_loads_and_bad_files_are_refused(tmp_path):
+    spec = calibrate.load_file("sweeps/pso_calibrate.toml")
+    assert spec["names"] == ("wheel_slip",) and spec["config"].wheel_noise == "slip"
+    assert spec["config"].chain_runs and spec["config"].start_poses == "world"
+    assert [c.labels for c in spec["choices"]] == [("9c", "9d")]
+    bad = {
+        'model = "reference"\n[search]\nwheel_slipp = [0, 1]\n': "not a Params field",
+        'model = "reference"\n[search]\nwheel_slip = [0.5, 0.1]\n': "low < high",
+        'model = "reference"\n[search]\nwheel_slip = [0, 2]\n': "wheel_slip",
+        'model = "nope"\n[search]\nwheel_slip = [0, 1]\n': "model",
+        'model = "reference"\n': "search",
+        'model = "reference"\n[search]\nwheel_slip = [0, 1]\n[[choices]]\nparam = "saturation"\n'
+        'values = [25.0]\nlabels = ["3z"]\n': "3z",
+        'model = "reference"\n[search]\nwheel_slip = [0, 1]\n[pso]\nparticles = 0\n': "particles",
+    }
+    for i, (text, message) in enumerate(bad.items()):
+        f = tmp_path / f"bad{i}.toml"
+        f.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            calibrate.load_file(f)
+
+
+def test_fidelity_loss_validates_and_ranks_candidates_by_their_distance_to_the_original():
+    with pytest.raises(ValueError, match="values has shape"):
+        calibrate.fidelity_loss(Config(), ["theta"], np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="runs"):
+        calibrate.fidelity_loss(Config(), ["theta"], [[5.0]], runs=1)
+    cfg = Config(horizon_s=19.2)
+    # 3a's theta: 5 (the paper's) against 60 (no event is ever big enough: N/T = 0, far
+    # from the original's 11.6 tasks/min) on the same runs
+    loss, det = calibrate.fidelity_loss(cfg, ["theta"], [[5.0], [60.0]], runs=3, labels=("3a",),
+                                        return_details=True)
+    assert loss.shape == (2,) and np.all((loss >= 0) & (loss <= 4.0))
+    assert det["means"][claims.NT][1, 0] == 0.0 and det["means"][claims.NT][0, 0] > 0
+    assert loss[1] == 4.0 and loss[0] < loss[1]
