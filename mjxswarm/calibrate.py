@@ -4,7 +4,7 @@
 The original code (Bromind/DIS) fixes most of what the paper's text leaves open
 (`Config.reference()`, docs/fidelity.md). What neither fixes is calibrated here with
 mjxswarm's own PSO: continuous choices are `Params` fields searched in a box (one value for
-every setting), discrete ones are enumerated (each combination gets its own PSO), on one seed;
+every setting), discrete ones are enumerated (each value tried on its settings), on one seed;
 the claims report is then run on seeds the calibration never saw (`python -m
 mjxswarm.fidelity`, `sweeps/fidelity.toml`).
 
@@ -20,9 +20,11 @@ perfect match of every mean.
 FILE (default `sweeps/pso_calibrate.toml`) gives `model` ("default" or "reference"), Config
 `[config]` changes, `seed`, `runs`, `[search]` (Params field = [low, high]), `[[choices]]`
 (name, param, values, optional labels the choice applies to), and `[pso]` (particles,
-iterations, final_candidates, final_evaluations). Writes OUT/calibration.json (every
-combination's best values, loss, settings agreeing, convergence), OUT/calibration.md and
-OUT/manifest.json.
+iterations, final_candidates, final_evaluations). Each choice is decided first, on the
+settings it applies to, with the searched fields at their defaults; then one PSO searches
+the continuous fields on every setting (`calibrate`). Writes OUT/calibration.json (each
+choice's losses, the best values, loss, settings agreeing, convergence), OUT/calibration.md
+and OUT/manifest.json.
 """
 from __future__ import annotations
 
@@ -216,62 +218,89 @@ def load_file(path) -> dict:
                 names=tuple(search), bounds=bounds, choices=choices, pso=pso)
 
 
+def _initial(spec: Mapping) -> np.ndarray:
+    """The searched fields' Params defaults, clipped into the search box: where the
+    discrete choices are compared."""
+    default = Params()
+    return np.array([min(max(float(getattr(default, n)), lo), hi)
+                     for n, (lo, hi) in zip(spec["names"], spec["bounds"])])
+
+
 def calibrate(spec: Mapping, *, seed: int | None = None, runs: int | None = None,
-              labels: Sequence[str] = PAPER_LABELS, progress=print) -> list[dict]:
-    """One PSO per combination of the enumerated choices (module docstring). Returns one
-    dict per combination: choices, best values, loss, settings agreeing, convergence."""
+              labels: Sequence[str] = PAPER_LABELS, progress=print) -> dict:
+    """Two stages (module docstring): (1) each enumerated choice is decided on the settings
+    it applies to alone (its labels; the loss is a mean over settings, so a choice that
+    touches only some settings moves only their terms), with the searched fields at their
+    Params defaults; (2) one PSO over the searched fields on every setting, with the chosen
+    values. Returns {"choices": [per choice: the loss of each value, the chosen one],
+    "chosen": {name: value}, "values", "loss", "settings_agree", "settings", "history",
+    "z", "evaluations", "seconds"}."""
     from .pso import minimize
     seed = spec["seed"] if seed is None else seed
     runs = spec["runs"] if runs is None else runs
     names, config = spec["names"], spec["config"]
     lo = np.array([b[0] for b in spec["bounds"]])
     hi = np.array([b[1] for b in spec["bounds"]])
-    combos = list(itertools.product(*[c.values for c in spec["choices"]])) or [()]
-    out = []
-    for ci, combo in enumerate(combos, 1):
-        overrides = [(c.param, v, c.labels) for c, v in zip(spec["choices"], combo)]
-        chosen = {c.name: v for c, v in zip(spec["choices"], combo)}
-        progress(f"[{ci}/{len(combos)}] choices {chosen or '(none)'}: PSO over {', '.join(names)}, "
-                 f"{spec['pso']['particles']} particles x {spec['pso']['iterations']} iterations, "
-                 f"{len(labels)} settings x {runs} runs each (seed {seed})")
-        t0 = time.perf_counter()
+    x0 = _initial(spec)
+    t0 = time.perf_counter()
+    decided, overrides, chosen = [], [], {}
+    for i, c in enumerate(spec["choices"], 1):
+        on = tuple(l for l in labels if not c.labels or l in c.labels)
+        progress(f"[choice {i}/{len(spec['choices'])}] {c.name}: {c.param} in {list(c.values)} on "
+                 f"{', '.join(on)} ({runs} runs each, seed {seed}, {dict(zip(names, x0))})")
+        losses = []
+        for v in c.values:
+            losses.append(float(fidelity_loss(config, names, x0[None], seed=seed, runs=runs,
+                                              labels=on, overrides=overrides + [(c.param, v, on)])[0]))
+            progress(f"    {c.param} = {v:g}: loss {losses[-1]:.3f} ({time.perf_counter() - t0:.0f} s)")
+        best = c.values[int(np.argmin(losses))]
+        decided.append({"name": c.name, "param": c.param, "labels": list(on),
+                        "losses": dict(zip(map(str, c.values), losses)), "chosen": best})
+        overrides.append((c.param, best, on))
+        chosen[c.name] = best
+    progress(f"[PSO] over {', '.join(names)}: {spec['pso']['particles']} particles x "
+             f"{spec['pso']['iterations']} iterations, {len(labels)} settings x {runs} runs each "
+             f"(seed {seed}), choices {chosen or '(none)'}")
+    t1 = time.perf_counter()
 
-        def f(x):
-            return fidelity_loss(config, names, x, seed=seed, runs=runs, labels=labels,
-                                 overrides=overrides)
+    def f(x):
+        return fidelity_loss(config, names, x, seed=seed, runs=runs, labels=labels,
+                             overrides=overrides)
 
-        def cb(t, state):
-            progress(f"    iteration {t + 1}/{spec['pso']['iterations']}: best loss "
-                     f"{float(state.best_f[0]):.3f} at {np.round(np.asarray(state.best_x), 4).tolist()} "
-                     f"({time.perf_counter() - t0:.0f} s)")
-        res = minimize(f, (lo, hi), particles=spec["pso"]["particles"],
-                       iterations=spec["pso"]["iterations"], seed=seed,
-                       final_candidates=spec["pso"]["final_candidates"],
-                       final_evaluations=spec["pso"]["final_evaluations"], callback=cb)
-        loss, det = fidelity_loss(config, names, np.asarray(res.x)[None], seed=seed, runs=runs,
-                                  labels=labels, overrides=overrides, return_details=True)
-        out.append({"choices": chosen, "values": dict(zip(names, map(float, res.x))),
-                    "loss": float(loss[0]), "settings_agree": int(det["agree"][0]),
-                    "settings": len(labels), "history": [float(h) for h in res.history],
-                    "z": {m: dict(zip(labels, map(float, det["z"][m][0]))) for m in METRICS},
-                    "evaluations": int(res.nfev), "seconds": time.perf_counter() - t0})
-        progress(f"    best: {out[-1]['values']}, loss {out[-1]['loss']:.3f}, "
-                 f"{out[-1]['settings_agree']} of {len(labels)} settings agree on seed {seed}")
+    def cb(t, state):
+        progress(f"    iteration {t + 1}/{spec['pso']['iterations']}: best loss "
+                 f"{float(state.best_f[0]):.3f} at {np.round(np.asarray(state.best_x), 4).tolist()} "
+                 f"({time.perf_counter() - t1:.0f} s)")
+    res = minimize(f, (lo, hi), particles=spec["pso"]["particles"],
+                   iterations=spec["pso"]["iterations"], seed=seed,
+                   final_candidates=spec["pso"]["final_candidates"],
+                   final_evaluations=spec["pso"]["final_evaluations"], callback=cb)
+    loss, det = fidelity_loss(config, names, np.asarray(res.x)[None], seed=seed, runs=runs,
+                              labels=labels, overrides=overrides, return_details=True)
+    out = {"choices": decided, "chosen": chosen, "values": dict(zip(names, map(float, res.x))),
+           "loss": float(loss[0]), "settings_agree": int(det["agree"][0]),
+           "settings": len(labels), "history": [float(h) for h in res.history],
+           "z": {m: dict(zip(labels, map(float, det["z"][m][0]))) for m in METRICS},
+           "evaluations": int(res.nfev), "seconds": time.perf_counter() - t0}
+    progress(f"    best: {out['values']}, loss {out['loss']:.3f}, "
+             f"{out['settings_agree']} of {len(labels)} settings agree on seed {seed}")
     return out
 
 
-def format_markdown(results: Sequence[dict], spec: Mapping, seed: int, runs: int) -> str:
-    names = spec["names"]
-    head = ("| choices | " + " | ".join(names) + " | loss | settings agree | evaluations |\n|"
-            + "---|" * (len(names) + 4))
-    rows = [head]
-    for r in sorted(results, key=lambda r: r["loss"]):
-        ch = ", ".join(f"{k} = {v:g}" for k, v in r["choices"].items()) or "–"
-        rows.append(f"| {ch} | " + " | ".join(f"{r['values'][n]:.4g}" for n in names)
-                    + f" | {r['loss']:.3f} | {r['settings_agree']} of {r['settings']} | {r['evaluations']} |")
-    rows.append(f"\nmodel {spec['model']} with {spec['config_changes'] or 'no changes'}; seed {seed}, "
-                f"{runs} runs per setting; loss = mean over (setting, metric) of min(|z|, 4)")
-    return "\n".join(rows)
+def format_markdown(result: Mapping, spec: Mapping, seed: int, runs: int) -> str:
+    lines = ["| choice | settings | value: loss | chosen |", "|---|---|---|---|"]
+    for c in result["choices"]:
+        lines.append(f"| {c['name']} ({c['param']}) | {', '.join(c['labels'])} | "
+                     + ", ".join(f"{v}: {l:.3f}" for v, l in c["losses"].items())
+                     + f" | {c['chosen']:g} |")
+    lines += ["", "| " + " | ".join(spec["names"]) + " | loss | settings agree | evaluations |",
+              "|" + "---|" * (len(spec["names"]) + 3),
+              "| " + " | ".join(f"{result['values'][n]:.4g}" for n in spec["names"])
+              + f" | {result['loss']:.3f} | {result['settings_agree']} of {result['settings']} | "
+              f"{result['evaluations']} |",
+              f"\nmodel {spec['model']} with {spec['config_changes'] or 'no changes'}; seed {seed}, "
+              f"{runs} runs per setting; loss = mean over (setting, metric) of min(|z|, 4)"]
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -294,16 +323,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"{out / 'calibration.json'} exists: pass --overwrite to replace it, "
                              "or choose another --out")
         out.mkdir(parents=True, exist_ok=True)
-        results = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True))
+        result = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True))
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    best = min(results, key=lambda r: r["loss"])
     io.atomic_write_json(out / "calibration.json", {
         "file": str(path), "model": spec["model"], "config_changes": spec["config_changes"],
         "seed": seed, "runs": runs, "search": dict(zip(spec["names"], spec["bounds"])),
-        "pso": spec["pso"], "results": results, "best": best})
-    md = format_markdown(results, spec, seed, runs)
+        "pso": spec["pso"], "result": result})
+    md = format_markdown(result, spec, seed, runs)
     io.atomic_write_text(out / "calibration.md", md + "\n")
     io.atomic_write_json(out / "manifest.json", io.manifest(kind="calibration", file=str(path),
                                                             seed=seed, runs=runs))

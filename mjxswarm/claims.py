@@ -635,8 +635,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--runs", type=int, help="runs per setting for sweeps that have to be run (default: the file's)")
     p.add_argument("--seed", type=int, help="seed for sweeps that have to be run (default: the file's)")
     p.add_argument("--model", default="default", choices=MODELS,
-                   help="model choices for sweeps that have to be run: the sweep files' (default) or "
-                        "the original code's (reference: Config.reference())")
+                   help="model choices for sweeps that have to be run: the sweep files' (default), "
+                        "the original code's (reference: Config.reference()) or the original code's "
+                        "plus the calibrated open choices (calibrated: Config.calibrated() with "
+                        "calibrate.CALIBRATED_PARAMS)")
     p.add_argument("--boot", type=int, default=200, help="bootstrap resamples for robustness (default 200)")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)

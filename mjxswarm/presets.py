@@ -50,9 +50,11 @@ _TABLE = {
     "fig7b": (dict(theta=5, steepness=30, spec_down=1, spec_up=2),
               _FIG7.format(l="b", a=1, b=2, adapt="no adaptation")),
     # Specialisation with adaptation: no +1 when a task ends in the original's code (only its
-    # colour-blind mode has it), so theta_up = 0.
-    "fig7c": (dict(theta=5, steepness=30, spec_down=0.5, spec_up=0.5, delta_theta=0.01, theta_up=0),
-              _FIG7.format(l="c", a=0.5, b=0.5, adapt="adaptation delta_theta = 0.01")),
+    # colour-blind mode has it), so theta_up = 0. The rate of (c): -0.5/+1.5 in the header of
+    # the original's results file (PrivVar7.m), -0.5/+0.5 in the caption and Histograms.xlsx;
+    # the calibration against the original's runs chose the header's (docs/fidelity.md).
+    "fig7c": (dict(theta=5, steepness=30, spec_down=0.5, spec_up=1.5, delta_theta=0.01, theta_up=0),
+              _FIG7.format(l="c", a=0.5, b=1.5, adapt="adaptation delta_theta = 0.01")),
     # theta = 10 in the original project's run of (d) (PrivVar8), though the caption says 5
     "fig7d": (dict(theta=10, steepness=30, spec_down=1, spec_up=1, delta_theta=0.01, theta_up=0),
               _FIG7.format(l="d", a=1, b=1, adapt="adaptation delta_theta = 0.01 (theta = 10)")),

@@ -32,7 +32,7 @@ def test_the_shipped_calibration_file_loads_and_bad_files_are_refused(tmp_path):
     spec = calibrate.load_file("sweeps/pso_calibrate.toml")
     assert spec["names"] == ("wheel_slip",) and spec["config"].wheel_noise == "slip"
     assert spec["config"].chain_runs and spec["config"].start_poses == "world"
-    assert [c.labels for c in spec["choices"]] == [("9c", "9d")]
+    assert [c.labels for c in spec["choices"]] == [("7c",), ("9c", "9d")]
     bad = {
         'model = "reference"\n[search]\nwheel_slipp = [0, 1]\n': "not a Params field",
         'model = "reference"\n[search]\nwheel_slip = [0.5, 0.1]\n': "low < high",

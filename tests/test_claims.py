@@ -145,3 +145,19 @@ def test_claims_cli_on_the_paper_sweep(tmp_path):
     df = pd.read_csv(tmp_path / "claims" / "claims.csv")
     assert len(df) == len(claims.CLAIMS) and (df.verdict != "n/a").all()
     assert (tmp_path / "claims" / "claims.md").read_text().count("\n|") > len(claims.CLAIMS)
+
+
+@pytest.mark.slow
+def test_claims_of_the_calibrated_model_on_a_held_out_seed(tmp_path):
+    """The shipped calibrated model (Config.calibrated()) on seed 3, which the calibration
+    (seed 1) never saw: the report runs, and its settings agree with the original's at
+    least as often as docs/fidelity.md reports for this seed."""
+    out = subprocess.run([sys.executable, "-m", "mjxswarm.claims", str(tmp_path), "--model",
+                          "calibrated", "--seed", "3", "--quiet"],
+                         capture_output=True, text=True, timeout=5400)
+    assert out.returncode == 0, out.stderr
+    settings = pd.read_csv(tmp_path / "claims" / "settings.csv")
+    assert len(settings) == 18 and int(settings.agree.sum()) >= CALIBRATED_SEED3_AGREE
+    df = pd.read_csv(tmp_path / "claims" / "claims.csv")
+    both = (df.verdict != "n/a") & (df.verdict_original != "n/a")
+    assert int((df.verdict[both] == df.verdict_original[both]).sum()) >= CALIBRATED_SEED3_SAME

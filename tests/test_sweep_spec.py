@@ -256,7 +256,8 @@ CAPTIONS = {
                "c": dict(steepness=30, delta_theta=0.1), "d": dict(steepness=30, delta_theta=0.01)},
     "fig7_8": {"a": dict(steepness=30, theta=5, spec_down=1, spec_up=1, delta_theta=0),
                "b": dict(steepness=30, theta=5, spec_down=1, spec_up=2, delta_theta=0),
-               "c": dict(steepness=30, theta=5, spec_down=0.5, spec_up=0.5, delta_theta=0.01),
+               # -0.5/+1.5 as the original project's results file (PrivVar7.m); the caption says +0.5
+               "c": dict(steepness=30, theta=5, spec_down=0.5, spec_up=1.5, delta_theta=0.01),
                # theta = 10 as the original project's run (PrivVar8); the caption says 5
                "d": dict(steepness=30, theta=10, spec_down=1, spec_up=1, delta_theta=0.01)},
     "fig9_10": {"a": dict(alpha=1, steepness=INF, comm_range=0.4, beta=0.1, delta_theta=0.01),
