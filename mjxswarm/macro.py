@@ -52,7 +52,7 @@ class Options:
     moving robots). It is the model's one fitted constant (docs/macroscopic.md: fitted on
     2 of the 42 validation settings, validated on the other 40)."""
 
-    step_s: float = 0.5
+    step_s: float = 1.0
     positions: int = 3
     loss_rate: float = 0.0
 
@@ -90,7 +90,7 @@ def _width_to_distance(config: Config, w):
 @functools.lru_cache(maxsize=64)
 def geometry(config: Config, positions: int = 3) -> Geometry:
     """Per-position areas of the annuli of equal pixel width, clipped to the spawn square
-    (numerically, 2048 angles and 64 radii per annulus). Robots are assumed uniform over
+    (numerically: 720 angles and 8 radii per annulus). Robots are assumed uniform over
     the spawn square: they search where they processed their last event."""
     k = np.arange(config.camera_width, dtype=np.float64)
     half = config.arena_size / 2 - config.spawn_margin
@@ -103,14 +103,14 @@ def geometry(config: Config, positions: int = 3) -> Geometry:
     px, py = np.meshgrid(nodes, nodes, indexing="ij")
     pw = np.outer(weights, weights).ravel()
     pos = np.stack([px.ravel(), py.ravel()], axis=-1)            # (P, 2)
-    ang = (np.arange(2048) + 0.5) * (2 * np.pi / 2048)
+    ang = (np.arange(720) + 0.5) * (2 * np.pi / 720)
     u = np.stack([np.cos(ang), np.sin(ang)], axis=-1)            # (A, 2)
-    t = (np.arange(64) + 0.5) / 64
+    t = (np.arange(8) + 0.5) / 8
     area = np.zeros((len(pos), len(k)))
     for j in range(len(k)):
-        radii = near[j] + (far[j] - near[j]) * t                 # (64,)
+        radii = near[j] + (far[j] - near[j]) * t                 # (8,)
         pts = pos[:, None, None, :] + radii[None, :, None, None] * u[None, None, :, :]
-        inside = np.all(np.abs(pts) <= half, axis=-1).mean(axis=-1)   # (P, 64) arc share
+        inside = np.all(np.abs(pts) <= half, axis=-1).mean(axis=-1)   # (P, 8) arc share
         area[:, j] = (inside * 2 * np.pi * radii).mean(axis=-1) * (far[j] - near[j])
     d_mid = _width_to_distance(config, k + 0.5)
     return Geometry(k, d_mid, area, pw, (2 * half) ** 2, config.arena_size ** 2)
@@ -569,7 +569,7 @@ def _check(config, params, options):
 
 
 # The fitted loss hazard (docs/macroscopic.md, benchmarks/macro_validate.py --fit).
-FITTED = Options(loss_rate=0.0)
+FITTED = Options(loss_rate=0.1689)
 
 
 def predict(config: Config, params: Params, options: Options = FITTED) -> dict:
