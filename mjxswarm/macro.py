@@ -253,7 +253,9 @@ def _lookup(params, tab: Tables, theta):
     linear interpolation for the sigmoid; clamped to the grid."""
     u = theta / (1.0 + params.beta)
     det = jnp.isinf(params.steepness)
-    pos = jnp.clip((jnp.where(det, jnp.floor(u), u) - tab.u0) / tab.du, 0.0, G_NODES - 1.0)
+    # floor with a tolerance: mean thresholds mixed from equal values may come back an ulp
+    # below them (5 -> 4.9999995 would jump a whole pixel)
+    pos = jnp.clip((jnp.where(det, jnp.floor(u + 1e-3), u) - tab.u0) / tab.du, 0.0, G_NODES - 1.0)
     i0 = jnp.clip(jnp.floor(pos), 0, G_NODES - 2).astype(jnp.int32)
     t = pos - i0
     return tuple(a[i0] * (1 - t) + a[i0 + 1] * t for a in (tab.cov, tab.tilt, tab.moments))
@@ -569,7 +571,7 @@ def _check(config, params, options):
 
 
 # The fitted loss hazard (docs/macroscopic.md, benchmarks/macro_validate.py --fit).
-FITTED = Options(loss_rate=0.1689)
+FITTED = Options(loss_rate=0.169)
 
 
 def predict(config: Config, params: Params, options: Options = FITTED) -> dict:

@@ -210,14 +210,20 @@ def test_trajectory_is_a_distribution_over_time():
 
 @pytest.mark.slow
 def test_validation_table_meets_its_stated_errors():
-    """The full validation (benchmarks/macro_validate.py) on the cached tables: the
-    paper's 18 settings within 12 % each (seed 0 and the hold-out seed 1)."""
+    """The full validation (benchmarks/macro_validate.py) on the cached tables meets the
+    issue's targets on the paper's 18 settings, seed 0 and the hold-out seed 1: fixed
+    thresholds (fig3a-f) within 10 %, the others within 20 %, Spearman >= 0.8."""
     import subprocess
     import sys
+    from scipy.stats import spearmanr
     root = Path(__file__).resolve().parent.parent
     subprocess.run([sys.executable, str(root / "benchmarks" / "macro_validate.py"), "--no-figures"],
                    check=True, cwd=root, capture_output=True)
     t = pd.read_csv(DATA / "macro_validation.csv")
     for part in ("paper_default", "paper_default_seed1"):
         sub = t[t.part == part]
-        assert len(sub) == 18 and sub.err_pct.abs().max() < 12, sub[["label", "err_pct"]]
+        assert len(sub) == 18
+        fixed = sub.label.str.startswith("fig3")
+        assert sub[fixed].err_pct.abs().max() < 10, sub[["label", "err_pct"]]
+        assert sub[~fixed].err_pct.abs().max() < 20, sub[["label", "err_pct"]]
+        assert spearmanr(sub.sim_tasks_per_min, sub.macro_tasks_per_min).correlation >= 0.8
