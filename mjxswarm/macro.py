@@ -122,7 +122,8 @@ def _rim_speed(config: Config, steps_per_s):
 
 def response(config: Config, params: Params, count, threshold):
     """P(respond) to a stimulus of `count` px (eq. 2 on sigma' = count (1 + beta), the
-    simulation's `policy.response_probability` rule): sigmoid(n (ln s - ln theta)), or
+    simulation's `policy.response_probability` rule; `_pass_response` applies the same
+    rule to u = theta / (1 + beta)): sigmoid(n (ln s - ln theta)), or
     [s > theta] for n = inf; 0 for s = 0 unless zero_threshold_responds and theta <= 0."""
     s = count * (1.0 + params.beta)
     det = jnp.isinf(params.steepness)
@@ -568,6 +569,14 @@ def _check(config, params, options):
         raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
     if not isinstance(options, Options):
         raise TypeError(f"options must be macro.Options, got {type(options).__name__}")
+    # what the model does not represent at all is refused rather than silently ignored
+    side = np.asarray(params.spawn_side_share)
+    if np.any(side != 0.5):
+        raise ValueError(f"spawn_side_share={side.ravel()[np.argmax(side.ravel() != 0.5)]!r} is "
+                         "out of range for the macroscopic model: allowed 0.5 (uniform events; "
+                         "docs/macroscopic.md)")
+    if config.n_colours < 1 or config.n_events < 1:
+        raise ValueError("n_events and n_colours must be >= 1")
 
 
 # The fitted loss hazard (docs/macroscopic.md, benchmarks/macro_validate.py --fit).

@@ -198,6 +198,8 @@ def test_bad_inputs_are_refused():
         macro.Options(positions=0)
     with pytest.raises(ValueError, match="metric"):
         macro.objective(Config(), "workload")
+    with pytest.raises(ValueError, match="spawn_side_share"):
+        macro.evaluate(Config(), Params(spawn_side_share=0.9))
 
 
 def test_trajectory_is_a_distribution_over_time():
