@@ -38,9 +38,10 @@ MODES = {
     "cpu": dict(horizon_s=60.0, particles=8, sim_iterations=8, warm_iterations=3,
                 macro_iterations=40, final_candidates=3, final_evaluations=8, assess=40,
                 seeds=(0, 1)),
-    "gpu": dict(horizon_s=180.0, particles=32, sim_iterations=40, warm_iterations=10,
+    # about 75 sequential simulator iterations of 64 episodes of 180 s: a few minutes on one GPU
+    "gpu": dict(horizon_s=180.0, particles=32, sim_iterations=20, warm_iterations=5,
                 macro_iterations=60, final_candidates=5, final_evaluations=40, assess=400,
-                seeds=(0, 1, 2, 3, 4)),
+                seeds=(0, 1, 2)),
 }
 
 
