@@ -14,6 +14,7 @@ def test_shipped_variants_each_change_one_choice_of_the_reference():
     assert top["seed"] != 0                       # held out from the paper sweep's seed
     ref = claims.model_config(Config(), "reference")
     assert variants[0].model == "reference" and not variants[0].config
+    assert any(v.model == "calibrated" for v in variants)
     for v in variants:
         cfg = claims.model_config(Config(), v.model, v.config)
         if v.model == "reference" and v.config:
@@ -28,6 +29,8 @@ def test_shipped_variants_each_change_one_choice_of_the_reference():
     ("[[variants]]\nname = 'a'\n[[variants]]\nname = 'a'\n", "repeat"),
     ("seed = 1\n", "no \\[\\[variants\\]\\]"),
     ("[[variants]]\nname = 'a'\ncolour = 1\n", "unknown keys"),
+    ("[[variants]]\nname = 'a'\nparams = { wheel_slipp = 0.1 }\n", "not a Params field"),
+    ("[[variants]]\nname = 'a'\nparams = { wheel_slip = 2.0 }\n", "wheel_slip"),
 ])
 def test_bad_variants_files_are_refused_with_the_place(tmp_path, text, message):
     path = tmp_path / "f.toml"
