@@ -50,7 +50,7 @@ __all__ = ["PAPER_LABELS", "CALIBRATED_PARAMS", "Choice", "fidelity_loss", "load
 # The calibrated model's Params values (`Config.calibrated()` with these on every setting;
 # claims/fidelity model "calibrated"): from `python -m mjxswarm.calibrate` on its file's
 # seed, docs/fidelity.md "Calibration" gives the run.
-CALIBRATED_PARAMS = {"wheel_slip": 0.1}
+CALIBRATED_PARAMS = {"wheel_slip": 0.1449}
 
 PAPER_LABELS = tuple(f"{f}{c}" for f, cs in (("3", "abcdef"), ("5", "abcd"), ("7", "abcd"),
                                              ("9", "abcd")) for c in cs)
