@@ -42,18 +42,20 @@ def bounded(f, lo, hi, seen):
 
 def test_sphere_reaches_optimum_in_20x200():
     for seed in range(3):
-        r = pso.minimize(sphere, box(5.12), particles=20, iterations=200, seed=seed,
+        r = pso.minimize(sphere, box(5.12), particles=20, budget=20 * 200, seed=seed,
                          reevaluate=False)
         assert r.fun < 1e-6
         assert np.max(np.abs(r.x)) < 1e-3
-        assert r.nfev == 20 * 200
+        assert r.nfev == 20 * 200          # the budget, final race included, exactly
 
 
 def test_rosenbrock_reaches_optimum_in_20x2000():
+    # noise-free and a long budget: Clerc's constriction inertia 0.7298 (minimize's
+    # default 0.6, the noisy-benchmark winner, converges too early here).
     # 5-D Rosenbrock also has a local minimum near (-1, 1, 1, 1, 1) (f ~ 3.93) that
     # some seeds fall into: the claim is about the median seed.
     runs = [pso.minimize(rosenbrock, box(2.048), particles=20, iterations=2000, seed=s,
-                         reevaluate=False) for s in range(3)]
+                         reevaluate=False, final_evaluations=0, inertia=0.7298) for s in range(3)]
     funs = np.array([r.fun for r in runs])
     assert np.median(funs) < 1e-2
     best = runs[int(np.argmin(funs))]
@@ -64,7 +66,8 @@ def test_rastrigin_reaches_optimum_in_40x400():
     # multimodal: global-best PSO lands in a neighbouring minimum (f = 0.995) on some
     # seeds; the median of 7 reaches the global one
     funs = [pso.minimize(rastrigin, box(5.12), particles=40, iterations=400, seed=s,
-                         reevaluate=False).fun for s in range(7)]
+                         reevaluate=False, final_evaluations=0, inertia=0.7298).fun
+            for s in range(7)]
     assert np.median(funs) < 1e-3
 
 
@@ -103,9 +106,9 @@ def test_reevaluation_beats_none_under_noise_at_equal_budget():
     with_re, without = [], []
     for s in range(9):
         a = pso.minimize(noisy(sphere, 10.0, s), box(5.12), particles=20, iterations=50,
-                         seed=s, reevaluate=True)
+                         seed=s, reevaluate=True, contenders=0, final_evaluations=0)
         b = pso.minimize(noisy(sphere, 10.0, s), box(5.12), particles=20, iterations=100,
-                         seed=s, reevaluate=False)
+                         seed=s, reevaluate=False, final_evaluations=0)
         assert a.nfev == b.nfev == 2000
         with_re.append(sphere(a.x[None])[0])
         without.append(sphere(b.x[None])[0])
@@ -139,10 +142,80 @@ def test_reevaluation_keeps_running_mean():
 
 def test_final_reevaluation_returns_unbiased_estimate():
     r = pso.minimize(noisy(sphere, 10.0, 0), box(5.12), particles=10, iterations=30, seed=0,
-                     final_candidates=3, final_evaluations=200)
-    assert r.nfev == 30 * 20 + 3 * 200
+                     final_candidates=3, final_evaluations=600)
+    assert r.nfev == 30 * (10 + 5) + 600      # P new positions + 5 contenders, then the race
     # the mean of 200 fresh draws is within ~4 standard errors of the true value
     assert abs(r.fun - sphere(r.x[None])[0]) < 4 * 10.0 / np.sqrt(200)
+
+
+def test_contenders_reevaluates_only_the_k_lowest_means():
+    opts = pso.PSOOptions(particles=6, contenders=2)
+    assert opts.rows == 8
+    state = pso.init(jax.random.PRNGKey(0), -jnp.ones(2), jnp.ones(2), opts)
+    x, state = pso.ask(jax.random.PRNGKey(1), state, opts)
+    # iteration 0: every particle's one draw; particles 0 and 1 also re-evaluated
+    state = pso.tell(state, jnp.array([5.0, 4.0, 3.0, 2.0, 1.0, 0.5, 7.0, 6.0]), opts)
+    np.testing.assert_allclose(state.pbest_f[:, 0], [6.0, 5.0, 3.0, 2.0, 1.0, 0.5])
+    np.testing.assert_array_equal(state.pbest_n, [2, 2, 1, 1, 1, 1])
+    x, state = pso.ask(jax.random.PRNGKey(2), state, opts)
+    # the two lowest running means (particles 5 and 4) are the ones asked again
+    np.testing.assert_array_equal(state.reeval_idx, [5, 4])
+    np.testing.assert_array_equal(x[6:], state.pbest_x[jnp.array([5, 4])])
+    state = pso.tell(state, jnp.array([9.0] * 6 + [2.5, 3.0]), opts)
+    np.testing.assert_allclose(state.pbest_f[:, 0], [6.0, 5.0, 3.0, 2.0, 2.0, 1.5])
+    np.testing.assert_array_equal(state.pbest_n, [2, 2, 1, 1, 2, 2])
+    # the lucky single draw 0.5 did not stay the best: the re-evaluated mean 1.5 leads
+    assert float(state.best_f[0]) == 1.5
+
+
+def test_latin_hypercube_start_hits_every_stratum():
+    opts = pso.PSOOptions(particles=10, initial="lhs")
+    state = pso.init(jax.random.PRNGKey(3), jnp.zeros(4), 10 * jnp.ones(4), opts)
+    strata = np.floor(np.asarray(state.position)).astype(int)
+    for d in range(4):
+        assert sorted(strata[:, d]) == list(range(10))
+
+
+def test_race_picks_the_truly_best_not_the_luckiest():
+    """Candidates 0.0, 0.1, ..., 0.7 under N(0, 1) noise: one draw each would pick a
+    random one; 800 rows of successive halving find one within 0.1 of the best."""
+    cand = np.arange(8, dtype=np.float32)[:, None] / 10
+    wins = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        i, means, count = pso.race(lambda x: x[:, 0] + rng.standard_normal(len(x)), cand, 800)
+        assert count.sum() == 800
+        wins.append(i)
+    assert np.median(wins) <= 1
+
+
+def test_budget_is_exact_and_defaults_beat_the_classic_swarm_under_noise():
+    """At 1200 evaluations on a noisy shifted sphere (sigma 2), the defaults (contenders
+    re-evaluated, the final race) return a point of lower true error than the classic
+    swarm (every personal best re-evaluated, best personal best returned), median of 5."""
+    target = np.array([1.0, -2.0, 0.5, 2.0, -1.0])
+    new, old = [], []
+    for s in range(5):
+        f = noisy(lambda x: sphere(x - target), 2.0, s)
+        a = pso.minimize(f, box(5.0), budget=1200, seed=s)
+        assert a.nfev == 1200
+        b = pso.minimize(noisy(lambda x: sphere(x - target), 2.0, s), box(5.0), iterations=30,
+                         seed=s, contenders=0, final_evaluations=0, inertia=0.7298)
+        assert b.nfev == 1200
+        new.append(np.sum((a.x - target) ** 2))
+        old.append(np.sum((b.x - target) ** 2))
+    assert np.median(new) < np.median(old)
+
+
+def test_swarm_driver_refuses_out_of_order_calls():
+    sw = pso.Swarm((np.zeros(2), np.ones(2)), pso.PSOOptions(particles=4))
+    with pytest.raises(RuntimeError, match="tell.. without ask"):
+        sw.tell(np.zeros(8))
+    sw.ask()
+    with pytest.raises(RuntimeError, match="ask.. called twice"):
+        sw.ask()
+    with pytest.raises(ValueError, match="objective returned shape"):
+        sw.tell(np.zeros(3))
 
 
 # ---- Pareto archive ----

@@ -6,15 +6,19 @@
         state = tell(state, fitness(x), options)                      # (E,) or (E, M)
 
 Everything is minimised. P particles, D dimensions, M objectives (1 = scalar), E rows
-asked per iteration: P, or 2P with re-evaluation (the P new positions, then the P
-personal bests again). The row count never changes, so a batched evaluator (the
-simulator) compiles once.
+asked per iteration: P, or P + K with re-evaluation (the P new positions, then K personal
+bests again: all P, or with `contenders` = K only the K of lowest running mean). The row
+count never changes, so a batched evaluator (the simulator) compiles once.
 
 Noise resistance (Pugh & Martinoli, "Multi-robot learning with particle swarm
-optimization", 2006): every personal best is re-evaluated each iteration and its fitness
-kept as the running mean over all its evaluations, so a lucky single draw cannot hold a
-particle (or the swarm) forever. A new position replaces the personal best when its one
-evaluation beats that mean; it then gets re-evaluated from the next iteration on.
+optimization", 2006): personal bests are re-evaluated and their fitness kept as the
+running mean over all their evaluations, so a lucky single draw cannot hold a particle
+(or the swarm) forever. A new position replaces the personal best when its one
+evaluation beats that mean. Re-evaluating every personal best doubles the cost of an
+iteration; re-evaluating only the contenders (the K personal bests of lowest mean: the
+ones a lucky draw would put there, and the ones that would lead the swarm or be
+returned) spends the re-evaluations where a wrong ranking costs something, and leaves
+the rest of the budget to new positions.
 
 Multi-objective mode (M > 1, MOPSO-CD, Raquel & Naval 2005): a Pareto archive
 (`archive.py`) of the non-dominated points among the personal bests (at their running
@@ -38,6 +42,8 @@ PSOState fields:
     upper      (D,)   float32
     iteration  ()     int32    completed ask/tell rounds
     evaluations ()    int32    fitness evaluations told so far
+    reeval_idx (K,)   int32    the particles whose personal bests the last `ask` re-evaluated
+                               (K = contenders or P; 0 without re-evaluation)
 """
 from __future__ import annotations
 
@@ -54,6 +60,7 @@ from .archive import Archive
 
 TOPOLOGIES = ("global", "ring")
 BOUNDS_MODES = ("reflect", "clip")
+INITIAL = ("uniform", "lhs")
 
 
 def _check(cond: bool, field: str, value: Any, allowed: str) -> None:
@@ -78,9 +85,16 @@ class PSOOptions:
     velocity_clamp: float = 0.5      # |v_d| <= velocity_clamp * (upper_d - lower_d)
     boundary: str = "clip"           # "clip" | "reflect": what a particle leaving the box does
     reevaluate: bool = True          # re-evaluate personal bests each iteration
+    contenders: int = 0              # K personal bests re-evaluated per iteration (0: all P;
+                                     # scalar mode only)
+    initial: str = "uniform"         # initial design: "uniform" | "lhs" (Latin hypercube)
     archive_size: int = 50           # A, Pareto mode only
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.contenders, (int, np.integer)) and not isinstance(self.contenders, bool)
+               and 0 <= self.contenders <= self.particles, "contenders", self.contenders,
+               f"an integer 0..particles={self.particles} (0: every personal best)")
+        _check(self.initial in INITIAL, "initial", self.initial, f"one of {INITIAL}")
         for name in ("particles", "objectives", "neighbours", "archive_size"):
             v = getattr(self, name)
             _check(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1,
@@ -99,9 +113,19 @@ class PSOOptions:
         _check(isinstance(self.reevaluate, bool), "reevaluate", self.reevaluate, "true or false")
 
     @property
+    def reevaluated(self) -> int:
+        """K, personal bests re-evaluated per iteration (0 without re-evaluation; all P
+        with several objectives, where "lowest mean" has no single order)."""
+        if not self.reevaluate:
+            return 0
+        if self.objectives > 1:
+            return self.particles
+        return self.contenders or self.particles
+
+    @property
     def rows(self) -> int:
-        """E, rows asked per iteration."""
-        return 2 * self.particles if self.reevaluate else self.particles
+        """E, rows asked per iteration: P new positions + K re-evaluations."""
+        return self.particles + self.reevaluated
 
     def replace(self, **changes: Any) -> "PSOOptions":
         return dataclasses.replace(self, **changes)
@@ -121,6 +145,7 @@ class PSOState(NamedTuple):
     upper: jax.Array
     iteration: jax.Array
     evaluations: jax.Array
+    reeval_idx: jax.Array
 
 
 def check_bounds(lower, upper) -> tuple[np.ndarray, np.ndarray]:
@@ -152,6 +177,8 @@ def init(key, lower, upper, options: PSOOptions, x0=None) -> PSOState:
     a known good setting; clipped into the box. Velocities start at half the difference
     to a second uniform point (SPSO 2006), so the first move stays inside the box scale.
     Bounds and x0 are validated when concrete (outside jit); init itself jits.
+    options.initial = "lhs": a Latin hypercube instead (each dimension's P strata of the
+    box hit once), so even a small swarm covers every range.
     """
     if _concrete(lower, upper):
         lower, upper = check_bounds(lower, upper)
@@ -159,7 +186,13 @@ def init(key, lower, upper, options: PSOOptions, x0=None) -> PSOState:
     hi = jnp.atleast_1d(jnp.asarray(upper, jnp.float32))
     p, d, m = options.particles, lo.shape[0], options.objectives
     k_position, k_velocity = jax.random.split(key)
-    position = lo + jax.random.uniform(k_position, (p, d)) * (hi - lo)
+    if options.initial == "lhs":
+        k_position, k_perm = jax.random.split(k_position)
+        strata = jax.vmap(lambda k: jax.random.permutation(k, p))(jax.random.split(k_perm, d)).T
+        u = (strata + jax.random.uniform(k_position, (p, d))) / p
+    else:
+        u = jax.random.uniform(k_position, (p, d))
+    position = lo + u * (hi - lo)
     if x0 is not None:
         if np.ndim(x0) == 1:
             x0 = jnp.asarray(x0)[None]
@@ -176,7 +209,8 @@ def init(key, lower, upper, options: PSOOptions, x0=None) -> PSOState:
         pbest_n=jnp.zeros((p,), jnp.int32), last_f=inf_f, best_x=position[0],
         best_f=jnp.full((m,), jnp.inf, jnp.float32), archive=archive_mod.empty(cap, d, m),
         lower=lo, upper=hi, iteration=jnp.zeros((), jnp.int32),
-        evaluations=jnp.zeros((), jnp.int32))
+        evaluations=jnp.zeros((), jnp.int32),
+        reeval_idx=jnp.arange(options.reevaluated, dtype=jnp.int32))
 
 
 def _clamp_velocity(v, lower, upper, options):
@@ -212,9 +246,10 @@ def _ring_leaders(pbest_f, pbest_x, k):
 @functools.partial(jax.jit, static_argnames=("options",))
 def ask(key, state: PSOState, options: PSOOptions):
     """Positions to evaluate next, (E, D): the particles' new positions, then (with
-    re-evaluation) their personal bests. The first call evaluates the initial positions
-    (no move). key: a fresh PRNG key per call (e.g. fold_in(key, iteration)).
-    Returns (positions, state with the particles moved)."""
+    re-evaluation) K personal bests: all of them, or the `contenders` of lowest running
+    mean (ties: lower particle index; stored in state.reeval_idx). The first call
+    evaluates the initial positions (no move). key: a fresh PRNG key per call (e.g.
+    fold_in(key, iteration)). Returns (positions, state with the particles moved)."""
     k_cognitive, k_social, k_leader = jax.random.split(key, 3)
     x, v = state.position, state.velocity
     if options.objectives > 1:
@@ -233,8 +268,17 @@ def ask(key, state: PSOState, options: PSOOptions):
     first = state.iteration == 0
     x_new = jnp.where(first, x, x_new)
     v_new = jnp.where(first, v, v_new)
-    rows = jnp.concatenate([x_new, state.pbest_x]) if options.reevaluate else x_new
-    return rows, state._replace(position=x_new, velocity=v_new)
+    k = options.reevaluated
+    if k == 0:
+        return x_new, state._replace(position=x_new, velocity=v_new)
+    if k == options.particles:
+        idx = jnp.arange(k, dtype=jnp.int32)
+    else:
+        idx = jnp.argsort(state.pbest_f[:, 0], stable=True)[:k].astype(jnp.int32)
+    # iteration 0: the personal bests are the initial positions themselves
+    pb = jnp.where(first, x, state.pbest_x)
+    rows = jnp.concatenate([x_new, pb[idx]])
+    return rows, state._replace(position=x_new, velocity=v_new, reeval_idx=idx)
 
 
 @functools.partial(jax.jit, static_argnames=("options",))
@@ -246,24 +290,28 @@ def tell(state: PSOState, fitness, options: PSOOptions) -> PSOState:
     f = jnp.where(jnp.isnan(f), jnp.inf, f)
     f_new = f[:p]
     n = state.pbest_n
-    first = (n == 0)[:, None]
-    if options.reevaluate:
-        f_re = f[p:]
-        # running mean over every evaluation of the personal best; before the first
-        # evaluation the new position *is* the personal best, so both rows are its draws
-        mean = jnp.where(first, (f_new + f_re) / 2.0,
-                         (state.pbest_f * n[:, None] + f_re) / (n[:, None] + 1.0))
-        n_after = jnp.where(n == 0, 2, n + 1)
-        told = 2 * p
-    else:
-        mean = jnp.where(first, f_new, state.pbest_f)
-        n_after = jnp.where(n == 0, 1, n)
-        told = p
+    first = n == 0
+    k = options.reevaluated
+    # the re-evaluations of the last ask, summed per particle (each particle once at most)
+    idx = state.reeval_idx
+    re_sum = jnp.zeros((p, m), jnp.float32)
+    re_sum = re_sum.at[idx].add(f[p:]) if k else re_sum
+    re_cnt = jnp.zeros((p,), jnp.int32).at[idx].add(1) if k else jnp.zeros((p,), jnp.int32)
+    # running mean over every evaluation of the personal best; before the first
+    # evaluation the new position *is* the personal best, so both rows are its draws
+    nf = n.astype(jnp.float32)[:, None]
+    cf = re_cnt.astype(jnp.float32)[:, None]
+    mean_first = (f_new + re_sum) / (1.0 + cf)
+    mean_old = jnp.where(cf > 0, (state.pbest_f * nf + re_sum) / jnp.maximum(nf + cf, 1.0),
+                         state.pbest_f)
+    mean = jnp.where(first[:, None], mean_first, mean_old)
+    n_after = jnp.where(first, 1 + re_cnt, n + re_cnt)
+    told = p + k
     if m > 1:
         better = archive_mod.dominates(f_new, mean)
     else:
         better = f_new[:, 0] < mean[:, 0]
-    better = better & (n > 0)          # iteration 0 already merged both draws above
+    better = better & ~first           # iteration 0 already merged both draws above
     pbest_x = jnp.where(better[:, None], state.position, state.pbest_x)
     pbest_f = jnp.where(better[:, None], f_new, mean)
     pbest_n = jnp.where(better, 1, n_after).astype(jnp.int32)

@@ -2,17 +2,24 @@
 
 The objective runs in Python between jitted ask and tell, so it may be anything that maps
 positions (E, D) to fitness (E,) (or (E, M)): a jitted JAX function, NumPy code, a noisy
-simulator. Evaluation count per iteration: P, or 2P with re-evaluation.
+simulator. Evaluations per iteration: `PSOOptions.rows` (P new positions + the K
+re-evaluated contenders). `minimize`'s defaults are the winners of
+benchmarks/bench_tuners.py on noisy test functions at equal budget (docs/pso.md).
 """
 from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
-import jax
 import numpy as np
 
-from . import core
 from .core import PSOOptions, PSOState
+from .driver import Swarm, check_fitness, race
+
+# minimize's swarm defaults (PSOOptions fields); any keyword overrides them
+DEFAULTS = dict(topology="global", inertia=0.6, reevaluate=True, contenders=5,
+                initial="uniform")
+FINAL_FRACTION = 0.1      # share of the budget spent on the final race
+FINAL_CANDIDATES = 8      # personal bests raced at the end (+ their centroid)
 
 
 class MinimizeResult(NamedTuple):
@@ -37,24 +44,8 @@ class ParetoResult(NamedTuple):
     state: PSOState
 
 
-def iteration_key(seed: int, iteration: int) -> jax.Array:
-    """The PRNG key of `ask` at `iteration`: a pure function of (seed, iteration), so a
-    resumed run draws exactly what the uninterrupted one did."""
-    return jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), 1), iteration)
-
-
-def init_key(seed: int) -> jax.Array:
-    """The PRNG key of `init` (stream 0 of the seed, never used by `iteration_key`)."""
-    return jax.random.fold_in(jax.random.PRNGKey(seed), 0)
-
-
 def _evaluate(f, x, rows, m):
-    out = np.asarray(f(x), dtype=np.float64)
-    want = (rows,) if m == 1 else (rows, m)
-    if out.shape != want and not (m == 1 and out.shape == (rows, 1)):
-        raise ValueError(f"objective returned shape {out.shape}: expected {want}, one fitness "
-                         f"per row of positions {tuple(np.shape(x))}")
-    return out.reshape(rows, m)
+    return check_fitness(f(x), rows, m, np.shape(x))
 
 
 def _options(particles, kwargs) -> PSOOptions:
@@ -65,48 +56,85 @@ def _options(particles, kwargs) -> PSOOptions:
     return PSOOptions(particles=particles, **kwargs)
 
 
-def minimize(f: Callable, bounds: tuple[Any, Any], *, particles: int = 20, iterations: int = 100,
-             seed: int = 0, x0: Any = None, final_candidates: int = 0, final_evaluations: int = 0,
-             callback: Callable[[int, PSOState], Any] | None = None,
+def _plan(budget, iterations, final_evaluations, final_fraction, rows):
+    """(iterations, final race rows) of a run; exact: iterations * rows + final = budget."""
+    def whole(name, v, lo):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
+            raise ValueError(f"{name}={v!r} is out of range: allowed an integer >= {lo}")
+        return int(v)
+    if not (isinstance(final_fraction, (int, float)) and 0 <= final_fraction < 1):
+        raise ValueError(f"final_fraction={final_fraction!r} is out of range: allowed [0, 1)")
+    if final_evaluations is not None:
+        final_evaluations = whole("final_evaluations", final_evaluations, 0)
+    if budget is not None:
+        if iterations is not None:
+            raise ValueError("give budget or iterations, not both")
+        budget = whole("budget", budget, rows + 1)
+        final = (round(final_fraction * budget) if final_evaluations is None
+                 else final_evaluations)
+        iterations = (budget - final) // rows
+        if iterations < 1:
+            raise ValueError(f"budget={budget} leaves no iteration of {rows} rows after the "
+                             f"final race of {final}: allowed a budget >= {rows + final}")
+        return iterations, budget - iterations * rows
+    iterations = whole("iterations", 100 if iterations is None else iterations, 1)
+    if final_evaluations is None:
+        final_evaluations = round(final_fraction / (1 - final_fraction) * iterations * rows)
+    return iterations, final_evaluations
+
+
+def minimize(f: Callable, bounds: tuple[Any, Any], *, particles: int = 20,
+             budget: int | None = None, iterations: int | None = None, seed: int = 0,
+             x0: Any = None, final_evaluations: int | None = None,
+             final_fraction: float = FINAL_FRACTION, final_candidates: int = FINAL_CANDIDATES,
+             centroid: bool = True, callback: Callable[[int, PSOState], Any] | None = None,
              **options: Any) -> MinimizeResult:
-    """Minimise a vectorised objective f(positions (E, D)) -> fitness (E,) over the box
-    bounds = (lower (D,), upper (D,)).
+    """Minimise a (noisy) vectorised objective f(positions (E, D)) -> fitness (E,) over
+    the box bounds = (lower (D,), upper (D,)).
+
+    Budget: `budget` objective evaluations in all (exactly), or `iterations` swarm
+    iterations (default 100) plus the final race. The final race spends
+    `final_evaluations` rows (default: `final_fraction` = 10 % of the budget) on fresh
+    evaluations of the `final_candidates` best distinct personal bests and, with
+    `centroid`, of their rank-weighted mean position, by successive halving (`race`);
+    the returned `x` is the candidate of best fresh mean and `fun` that mean. With
+    final_evaluations=0, `x` is the swarm's best personal best and `fun` its running mean.
 
     options: any `PSOOptions` field (topology, neighbours, inertia, cognitive, social,
-    velocity_clamp, boundary, reevaluate). With final_candidates = K > 0 and
-    final_evaluations = R > 0, the K personal bests of lowest mean are evaluated R more
-    times each (one call, K * R rows) and the lowest mean of those fresh draws is
-    returned; its `fun` is that mean, free of the selection bias of the swarm's own
-    estimates. callback(iteration, state) runs after every tell.
+    velocity_clamp, boundary, reevaluate, contenders, initial); unset ones take
+    `DEFAULTS` (global best, inertia 0.6, the 5 contenders of lowest mean re-evaluated
+    each iteration, uniform start), then PSOOptions' own. callback(iteration, state) runs after
+    every tell.
     """
-    opts = _options(particles, options)
+    defaults = {**DEFAULTS, "contenders": min(DEFAULTS["contenders"], particles)}
+    opts = _options(particles, {**defaults, **options})
     if opts.objectives != 1:
         raise ValueError(f"objectives={opts.objectives} is out of range: allowed 1 "
                          "(use minimize_pareto for several objectives)")
-    if not isinstance(iterations, (int, np.integer)) or iterations < 1:
-        raise ValueError(f"iterations={iterations!r} is out of range: allowed an integer >= 1")
-    lo, hi = bounds
-    state = core.init(init_key(seed), lo, hi, opts, x0=x0)
+    iterations, final = _plan(budget, iterations, final_evaluations, final_fraction, opts.rows)
+    swarm = Swarm(bounds, opts, seed=seed, x0=x0)
     history = np.empty(iterations)
-    nfev = 0
     for t in range(iterations):
-        x, state = core.ask(iteration_key(seed, t), state, opts)
-        state = core.tell(state, _evaluate(f, x, opts.rows, 1), opts)
-        nfev += opts.rows
-        history[t] = float(state.best_f[0])
+        x = swarm.ask()
+        swarm.tell(_evaluate(f, x, opts.rows, 1))
+        history[t] = float(swarm.state.best_f[0])
         if callback is not None:
-            callback(t, state)
-    x_best, fun = np.asarray(state.best_x), float(state.best_f[0])
-    if final_candidates > 0 and final_evaluations > 0:
-        k = min(int(final_candidates), opts.particles)
-        top = np.argsort(np.asarray(state.pbest_f[:, 0]), kind="stable")[:k]
-        cand = np.asarray(state.pbest_x)[top]
-        fx = _evaluate(f, np.repeat(cand, final_evaluations, axis=0), k * final_evaluations, 1)
-        means = fx.reshape(k, final_evaluations).mean(axis=1)
-        nfev += k * final_evaluations
-        x_best, fun = cand[int(np.argmin(means))], float(np.min(means))
-    return MinimizeResult(x=x_best, fun=fun, nfev=nfev, nit=iterations, state=state,
-                          history=history)
+            callback(t, swarm.state)
+    x_best, fun = swarm.best()
+    nfev = swarm.nfev
+    if final > 0 and final_candidates > 0:
+        cand = swarm.contenders(int(final_candidates))
+        if centroid and len(cand) > 1:
+            w = np.log(len(cand) + 1.0) - np.log(np.arange(1, len(cand) + 1))
+            mid = np.clip((w / w.sum()) @ cand, np.asarray(swarm.state.lower),
+                          np.asarray(swarm.state.upper)).astype(np.float32)
+            cand = np.concatenate([cand, mid[None]])
+        i, means, count = race(lambda x: _evaluate(f, x, len(x), 1), cand, final)
+        if count.sum():
+            x_best, fun = cand[i], float(means[i])
+        nfev += int(count.sum())
+    return MinimizeResult(x=np.asarray(x_best), fun=fun, nfev=nfev, nit=iterations,
+                          state=swarm.state, history=history)
 
 
 def minimize_pareto(f: Callable, bounds: tuple[Any, Any], *, objectives: int = 2, particles: int = 20,
@@ -117,11 +145,11 @@ def minimize_pareto(f: Callable, bounds: tuple[Any, Any], *, objectives: int = 2
     opts = _options(particles, {**options, "objectives": objectives})
     if opts.objectives < 2:
         raise ValueError(f"objectives={objectives} is out of range: allowed >= 2")
-    lo, hi = bounds
-    state = core.init(init_key(seed), lo, hi, opts, x0=x0)
-    for t in range(iterations):
-        x, state = core.ask(iteration_key(seed, t), state, opts)
-        state = core.tell(state, _evaluate(f, x, opts.rows, opts.objectives), opts)
+    swarm = Swarm(bounds, opts, seed=seed, x0=x0)
+    for _ in range(iterations):
+        x = swarm.ask()
+        swarm.tell(_evaluate(f, x, opts.rows, opts.objectives))
+    state = swarm.state
     valid = np.asarray(state.archive.valid)
     return ParetoResult(x=np.asarray(state.archive.x)[valid], fun=np.asarray(state.archive.f)[valid],
                         nfev=iterations * opts.rows, nit=iterations, state=state)

@@ -1,16 +1,17 @@
-"""The tuning driver behind `python -m mjxswarm.pso`: the swarm over the simulator.
+"""The tuning run behind `python -m mjxswarm.pso`: the swarm over the simulator.
 
-Per iteration, ONE batched `simulate` call evaluates every asked row (the P new
-positions and, with re-evaluation, the P personal bests) `runs` times. Row j of
-iteration t uses setting id t * E + j (E rows per iteration) for its run keys, so every
-evaluation draws fresh episodes, and the whole run is a pure function of the file and
-the seed: a resumed run repeats exactly what the uninterrupted one would have done.
+Built on the same ask/tell driver as `minimize` (`driver.Swarm`). Per iteration, ONE
+batched `simulate` call evaluates every asked row (the P new positions and the
+re-evaluated personal bests) `runs` times. Row j of iteration t uses setting id t * E + j
+(E rows per iteration) for its run keys, so every evaluation draws fresh episodes, and
+the whole run is a pure function of the file and the seed: a resumed run repeats
+exactly what the uninterrupted one would have done.
 
-The final selection re-evaluates the best candidates (weighted mode: the
-`final_candidates` personal bests of best running mean; Pareto mode: every archive
-member), the base preset and the paper's settings of the strategy with `final_runs`
-runs each, all on the SAME run keys (setting id iterations * E, runs 0..final_runs-1):
-common random numbers, so their differences are paired and fair.
+The pieces, one module each: the objective (`objective`: evaluate_rows, score,
+fitness), the checkpoint (`checkpoint`: save, load, TuneError) and the final selection
+(`selection`: the candidates, the base preset and the paper's settings re-evaluated on
+the SAME run keys, common random numbers); this module holds the loop, the history and
+the outputs. Their names stay importable from here.
 
 Outputs under DIR/<name>/ (each written atomically, see mjxswarm.io):
     checkpoint.npz     swarm state + history after every iteration (for --resume)
@@ -24,25 +25,27 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
-import io as _bytes_io
 import math
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
 from .. import io as mio
-from .. import presets, tables
-from ..config import PARAM_NAMES, Params
-from ..sim import simulate
-from . import core
-from .archive import non_dominated
-from .minimize import init_key, iteration_key
+from .. import tables
+from . import checkpoint
+from .checkpoint import TuneError
+from .checkpoint import arrays_checksum as _arrays_checksum  # noqa: F401 - tests, old name
+from .driver import Swarm
+from .objective import evaluate_rows, fitness, score
+from .selection import final_selection, final_settings, start_label
 from .tunespec import METRICS, TuneSpec
+
+__all__ = ["TuneError", "TuneResult", "evaluate_rows", "final_selection", "final_settings",
+           "fitness", "run", "score", "start_label"]
 
 ROLES = ("position", "pbest")
 CHECKPOINT = "checkpoint.npz"
@@ -50,11 +53,6 @@ CHECKPOINT = "checkpoint.npz"
 OUTPUTS = (CHECKPOINT, "history.parquet", "final.parquet", "best.json", "front.parquet",
            "convergence.png", "front.png", "manifest.json")
 PARETO_ONLY = ("front.parquet", "front.png")
-
-
-class TuneError(ValueError):
-    """A tuning run that cannot start as asked (locked or finished folder, damaged or
-    foreign checkpoint); the message says what to do."""
 
 
 @dataclasses.dataclass
@@ -66,100 +64,6 @@ class TuneResult:
     history: pd.DataFrame
     front: pd.DataFrame | None
     timings: dict
-
-
-# ---- objective ----------------------------------------------------------------------
-
-def score(spec: TuneSpec, metrics: dict) -> np.ndarray:
-    """Weighted sum of normalised metrics, sum_m weight_m * metric_m / scale_m (maximised)."""
-    return sum(spec.weights[m] * np.asarray(metrics[m], np.float64) / spec.scales[m]
-               for m in METRICS)
-
-
-def fitness(spec: TuneSpec, means: dict) -> np.ndarray:
-    """What the swarm minimises, from per-row metric means: -score (E,) in weighted mode,
-    (-N/T, -(1 - d/N)) (E, 2) in Pareto mode."""
-    if spec.mode == "pareto":
-        return -np.stack([np.asarray(means[m], np.float64) for m in METRICS], axis=1)
-    return -score(spec, means)
-
-
-def evaluate_rows(spec: TuneSpec, values: np.ndarray, setting_ids: np.ndarray, runs: int
-                  ) -> tuple[pd.DataFrame, dict]:
-    """All rows (E, D) of searched values in one simulate call, runs each. Returns the
-    run table and per-row means {metric: (E,)} in row order."""
-    df = simulate(spec.config, spec.space.params(values), runs=runs, seed=spec.seed,
-                  settings=setting_ids)
-    means = df.groupby("setting", sort=False)[list(METRICS)].mean().reindex(setting_ids)
-    return df, {m: means[m].to_numpy(np.float64) for m in METRICS}
-
-
-# ---- checkpoint ---------------------------------------------------------------------
-
-def _save_checkpoint(path: Path, spec: TuneSpec, state, done: int, history: dict,
-                     convergence: dict) -> None:
-    arrays = {f"state/{k}": v for k, v in core.state_to_arrays(state).items()}
-    arrays.update({f"history/{k}": np.asarray(v) for k, v in history.items()})
-    arrays.update({f"convergence/{k}": np.asarray(v) for k, v in convergence.items()})
-    arrays["fingerprint"] = np.array(spec.fingerprint())
-    arrays["done"] = np.array(done)
-    arrays["checksum"] = np.array(_arrays_checksum(arrays))
-    buf = _bytes_io.BytesIO()
-    np.savez(buf, **arrays)
-    mio.atomic_write_bytes(path, buf.getvalue())
-
-
-def _arrays_checksum(arrays: dict) -> str:
-    """sha256 over every array's name, dtype, shape and bytes but "checksum" itself."""
-    h = hashlib.sha256()
-    for k in sorted(arrays):
-        if k == "checksum":
-            continue
-        a = np.ascontiguousarray(arrays[k])
-        h.update(f"{k}\0{a.dtype.str}\0{a.shape}\0".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
-
-
-def _load_checkpoint(path: Path, spec: TuneSpec):
-    """(state, done, history, convergence) of a checkpoint of this spec; TuneError when
-    it is damaged, edited, of another spec or inconsistent."""
-    def damaged(why):
-        return TuneError(f"{path}: refusing to resume: the checkpoint is damaged ({why}); "
-                         "run without --resume to start over")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except Exception as e:  # truncated, not a zip, not numpy
-        raise damaged(f"{type(e).__name__}: {e}") from None
-    if "checksum" not in arrays or "fingerprint" not in arrays or "done" not in arrays:
-        raise damaged("it lacks its fingerprint or checksum")
-    if str(arrays["checksum"]) != _arrays_checksum(arrays):
-        raise damaged("its contents do not match its checksum")
-    if str(arrays["fingerprint"]) != spec.fingerprint():
-        raise TuneError(
-            f"{path}: refusing to resume: the checkpoint was written for a different "
-            "tuning file or different --particles/--iterations/--runs/--seed (or another "
-            "resolved setting or package version); run without --resume to start over")
-    done = arrays["done"]
-    if done.shape != () or done.dtype.kind not in "iu" or not 0 <= int(done) <= spec.iterations:
-        raise damaged(f"done={done!r}, allowed an integer 0..{spec.iterations}")
-    done = int(done)
-    history = {k[8:]: list(v) for k, v in arrays.items() if k.startswith("history/")}
-    convergence = {k[12:]: list(v) for k, v in arrays.items() if k.startswith("convergence/")}
-    rows = done * spec.options.rows
-    bad = [k for k, v in history.items() if len(v) != rows] + \
-        [k for k, v in convergence.items() if len(v) != done]
-    if bad or (done and not (history and convergence)):
-        raise damaged(f"its history does not hold {done} iterations ({', '.join(bad[:3])})")
-    try:
-        state = core.state_from_arrays({k[6:]: v for k, v in arrays.items()
-                                        if k.startswith("state/")})
-    except (KeyError, TypeError, ValueError) as e:
-        raise damaged(f"swarm state: {e}") from None
-    if np.shape(state.position) != (spec.options.particles, len(spec.space.dims)):
-        raise damaged(f"swarm state of shape {np.shape(state.position)}")
-    return state, done, history, convergence
 
 
 # ---- history ------------------------------------------------------------------------
@@ -178,11 +82,13 @@ def _append_history(spec, history, t, rows, values, means, before, state, settin
     particle's personal best; pbest_*: the particle's personal best after this iteration."""
     p = spec.options.particles
     e = rows.shape[0]
-    particle = np.arange(e) % p
+    reeval = np.asarray(before.reeval_idx)[: e - p]
+    particle = np.concatenate([np.arange(p), reeval]).astype(int)
     is_pbest = np.arange(e) >= p
     n0 = np.asarray(before.pbest_n)[particle]
-    evaluations = np.where(n0 == 0, 2 if spec.options.reevaluate else 1,
-                           np.where(is_pbest, n0 + 1, 1))
+    # iteration 0: the new position is the personal best: its draws are both rows
+    first_draws = 1 + np.isin(particle, reeval)
+    evaluations = np.where(n0 == 0, first_draws, np.where(is_pbest, n0 + 1, 1))
     moved_in = np.all(np.asarray(state.pbest_x) == np.asarray(before.position), axis=1) \
         & (np.asarray(before.pbest_n) > 0)
     cols = {
@@ -229,156 +135,6 @@ def _describe_values(spec, values) -> str:
 
 # ---- final selection ----------------------------------------------------------------
 
-def start_label(spec: TuneSpec) -> str:
-    """Label of the base setting in the final re-evaluation: "preset:<name>" or "base"."""
-    return f"preset:{spec.preset}" if spec.preset else "base"
-
-
-def _candidates(spec: TuneSpec, state) -> list[tuple[str, np.ndarray, dict]]:
-    """(label, searched values (D,), PSO estimate) of the swarm's candidates."""
-    out, seen = [], set()
-    if spec.mode == "pareto":
-        valid = np.asarray(state.archive.valid)
-        xs = np.asarray(state.archive.x)[valid]
-        fs = np.asarray(state.archive.f, np.float64)[valid]
-        ns = np.asarray(state.archive.n)[valid]
-        order = np.argsort(fs[:, 0], kind="stable")
-        for rank, i in enumerate(order):
-            est = {f"estimate_{m}": float(-fs[i, k]) for k, m in enumerate(METRICS)}
-            est["estimate_evaluations"] = int(ns[i])
-            out.append((f"front{rank}", xs[i], est))
-    else:
-        f = np.asarray(state.pbest_f[:, 0], np.float64)
-        order = np.argsort(f, kind="stable")
-        for i in order:
-            key = np.asarray(state.pbest_x[i]).tobytes()
-            if key in seen:
-                continue
-            seen.add(key)
-            out.append((f"pso{len(out)}", np.asarray(state.pbest_x[i]),
-                        {"estimate_score": float(-f[i]),
-                         "estimate_evaluations": int(state.pbest_n[i])}))
-            if len(out) == spec.final_candidates:
-                break
-    return out
-
-
-def _params_dict(p: Params) -> dict:
-    return {n: float(np.asarray(getattr(p, n))) for n in PARAM_NAMES}
-
-
-def _stats(summary_row: pd.Series, metric: str) -> dict:
-    return {s: float(summary_row[f"{metric}_{s}"]) for s in tables.STATS}
-
-
-def final_settings(spec: TuneSpec, state: core.PSOState) -> int:
-    """How many settings the final re-evaluation runs (candidates, start, paper's)."""
-    return len(_candidates(spec, state)) + 1 + len(spec.compare)
-
-
-def final_selection(spec: TuneSpec, state: core.PSOState, rows_per_iteration: int,
-                    progress: Callable[[int], Any] | None = None) -> dict:
-    """Re-evaluate candidates, base preset and paper settings on common run keys.
-    Returns {"runs": DataFrame, "summary": DataFrame, "best": dict, "front": DataFrame|None}.
-    progress: called with the runs finished after each simulator call."""
-    cands = _candidates(spec, state)
-    labels, settings, kinds, estimates = [], [], [], []
-    for label, u, est in cands:
-        values = spec.space.decode(u[None])[0]
-        labels.append(label)
-        settings.append(spec.space.params(values[None])[0])
-        kinds.append("pso")
-        estimates.append(est)
-    labels.append(start_label(spec))
-    settings.append(spec.space.base)
-    kinds.append("start")
-    estimates.append({})
-    for name in spec.compare:
-        labels.append(name)
-        settings.append(presets.get(name).params)
-        kinds.append("paper")
-        estimates.append({})
-    final_id = spec.iterations * rows_per_iteration      # never used by an iteration
-    batch = Params.stack(settings)
-    # in calls of the iterations' batch size: the simulator's program is reused instead
-    # of compiling a second one for the final re-evaluation
-    df = simulate(spec.config, batch, spec.final_runs, spec.seed,
-                  settings=np.full(len(settings), final_id), labels=labels,
-                  batch=rows_per_iteration * spec.runs, progress=progress)
-    df["score"] = score(spec, {m: df[m].to_numpy() for m in METRICS})
-    summary = tables.summarise(df, "label", [*METRICS, "score"], seed=spec.seed)
-    summary["kind"] = kinds
-    summary = summary.set_index("label", drop=False)
-
-    own = [l for l, k in zip(labels, kinds) if k in ("pso", "start")]
-    chosen = max(own, key=lambda l: (summary.loc[l, "score_mean"], -labels.index(l)))
-    paper = [l for l, k in zip(labels, kinds) if k == "paper"]
-    paper_best = max(paper, key=lambda l: (summary.loc[l, "score_mean"], -labels.index(l)))
-
-    def entry(label):
-        i = labels.index(label)
-        p = settings[i]
-        row = summary.loc[label]
-        out = {"label": label, "source": kinds[i],
-               "searched": {n: float(np.asarray(getattr(p, n))) for n in spec.space.names},
-               "params": _params_dict(p),
-               "metrics": {m: _stats(row, m) for m in METRICS},
-               "score": _stats(row, "score"), "runs": int(row["runs"])}
-        if kinds[i] == "paper":
-            out["caption"] = presets.get(label).caption
-        out.update(estimates[i])
-        return out
-
-    # paired differences: same run keys, run r of both settings shares its initial state
-    a = df[df.label == chosen].sort_values("run")
-    b = df[df.label == paper_best].sort_values("run")
-    diff = {}
-    for m in [*METRICS, "score"]:
-        d = a[m].to_numpy(np.float64) - b[m].to_numpy(np.float64)
-        lo, hi = tables.mean_ci(d, warn=False)   # the summary above warned already
-        sem = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else float("nan")
-        diff[m] = {"mean": float(d.mean()), "ci_low": lo, "ci_high": hi, "sem": sem,
-                   "runs": int(d.size), "interval": tables.describe_interval()}
-
-    front = None
-    if spec.mode == "pareto":
-        members = [l for l, k in zip(labels, kinds) if k == "pso"]
-        fr = summary.loc[members].reset_index(drop=True)
-        for n in spec.space.names:
-            fr[n] = [float(np.asarray(getattr(settings[labels.index(l)], n))) for l in members]
-        for m in METRICS:
-            fr[f"estimate_{m}"] = [estimates[labels.index(l)][f"estimate_{m}"] for l in members]
-        if len(fr):
-            f = -fr[[f"{m}_mean" for m in METRICS]].to_numpy(np.float32)
-            fr["non_dominated"] = np.asarray(non_dominated(f, np.ones(len(fr), bool)))
-        else:
-            fr["non_dominated"] = []
-        fr["chosen"] = fr["label"] == chosen
-        front = fr
-
-    best = {
-        "name": spec.name, "file": spec.path, "strategy": spec.strategy, "mode": spec.mode,
-        "objective": {"score": "sum of weight * metric / scale over the metrics, maximised",
-                      "weights": spec.weights, "scales": spec.scales},
-        "search": {d.name: d.describe() for d in spec.space.dims},
-        "budget": {"particles": spec.options.particles, "iterations": spec.iterations,
-                   "runs_per_evaluation": spec.runs, "reevaluate": spec.options.reevaluate,
-                   "evaluations": int(state.evaluations),
-                   "episodes": int(state.evaluations) * spec.runs,
-                   "final_runs": spec.final_runs, "episode_s": spec.config.horizon_s},
-        "final_seeds": {"seed": spec.seed, "setting": int(final_id),
-                        "runs": [0, spec.final_runs - 1],
-                        "note": "every final setting ran on these same run keys"},
-        "chosen": entry(chosen),
-        "paper_best": entry(paper_best),
-        "chosen_minus_paper_best": diff,
-        "start": entry(start_label(spec)),
-        "paper_settings": [entry(l) for l in paper],
-        "candidates": [entry(l) for l in own],
-    }
-    return {"runs": df, "summary": summary.reset_index(drop=True), "best": best, "front": front}
-
-
 # ---- the run ------------------------------------------------------------------------
 
 def run(spec: TuneSpec, out: str | Path = "results", *, resume: bool = False, quiet: bool = False,
@@ -412,7 +168,8 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
         raise TuneError(f"{out_dir} already holds a finished tuning run (best.json); pass "
                         "--overwrite to replace it, --resume to continue it, or another --out")
     if resume and ckpt.exists():
-        state, done, history, convergence = _load_checkpoint(ckpt, spec)
+        state, done, history, convergence = checkpoint.load(ckpt, spec)
+        swarm = Swarm.resume(state, opts, spec.seed)
     else:
         if resume and not overwrite and (out_dir / "best.json").is_file():
             raise TuneError(f"cannot --resume {out_dir}: it holds a finished run (best.json) "
@@ -430,7 +187,7 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
             inside = all(d.lower <= v <= d.upper for d, v in zip(spec.space.dims, base))
             if inside:
                 x0 = spec.space.encode(base[None])
-        state = core.init(init_key(spec.seed), lower, upper, opts, x0=x0)
+        swarm = Swarm((lower, upper), opts, seed=spec.seed, x0=x0)
         done, history, convergence = 0, {}, {}
 
     from .. import sim
@@ -452,20 +209,19 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
     try:
         for t in range(done, spec.iterations):
             t0 = time.perf_counter()
-            rows, state = core.ask(iteration_key(spec.seed, t), state, opts)
-            before = state
-            rows = np.asarray(rows)
+            rows = swarm.ask()
+            before = swarm.before
             values = spec.space.decode(rows)
             ids = t * e + np.arange(e)
             _, means = evaluate_rows(spec, values, ids, spec.runs)
-            state = core.tell(state, fitness(spec, means), opts)
+            state = swarm.tell(fitness(spec, means))
             best = _best_score(spec, state)
             _append_history(spec, history, t, rows, values, means, before, state, ids, best)
             for k, v in (("iteration", t), ("best_score", best),
                          ("archive_size", int(np.sum(state.archive.valid))),
                          ("swarm_median_score", float(np.median(score(spec, means)[: opts.particles])))):
                 convergence.setdefault(k, []).append(v)
-            _save_checkpoint(ckpt, spec, state, t + 1, history, convergence)
+            checkpoint.save(ckpt, spec, state, t + 1, history, convergence)
             mio.atomic_write_parquet(_history_frame(spec, history), out_dir / "history.parquet")
             iteration_s.append(time.perf_counter() - t0)
             rate = e * spec.runs * spec.config.n_steps / iteration_s[-1]
@@ -480,6 +236,7 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
     finally:
         bar.close()
 
+    state = swarm.state
     final_started = time.perf_counter()
     fbar = progress_bar(total=final_settings(spec, state) * spec.final_runs,
                         desc="final re-evaluation", unit="run", disable=quiet)

@@ -27,7 +27,8 @@ Schema (docs/pso.md has the long form):
     [pso]
     particles = 20, iterations = 30, runs = 40, final_runs = 200, final_candidates = 5,
     seed = 0, seed_preset = true, and any PSOOptions field (topology, neighbours, inertia,
-    cognitive, social, velocity_clamp, boundary, reevaluate, archive_size)
+    cognitive, social, velocity_clamp, boundary, reevaluate, contenders, initial,
+    archive_size); unset ones: FILE_DEFAULTS, then PSOOptions' own
 
 `load(path)` returns a `TuneSpec`; every problem is a located `SpecError`.
 """
@@ -45,7 +46,7 @@ from ..config import PARAM_NAMES, Config, Params
 from ..spec import Spec, SpecError
 from ..spec import load as load_spec
 from ..spec import loads as loads_spec
-from .core import BOUNDS_MODES, TOPOLOGIES, PSOOptions
+from .core import BOUNDS_MODES, INITIAL, TOPOLOGIES, PSOOptions
 from .space import SCALES, Dimension, Space
 
 METRICS = ("tasks_per_min", "one_minus_d_per_n")
@@ -71,7 +72,11 @@ OBJECTIVE_KEYS = ("mode", "weights", "scales")
 RUN_KEYS = ("particles", "iterations", "runs", "final_runs", "final_candidates", "seed",
             "seed_preset")
 OPTION_KEYS = ("topology", "neighbours", "inertia", "cognitive", "social", "velocity_clamp",
-               "boundary", "reevaluate", "archive_size")
+               "boundary", "reevaluate", "contenders", "initial", "archive_size")
+# swarm options a file does not set: minimize's defaults (the winners of
+# benchmarks/bench_tuners.py, docs/pso.md); contenders applies to the weighted mode only
+FILE_DEFAULTS = {"weighted": dict(inertia=0.6, contenders=5),
+                 "pareto": dict(inertia=0.6, archive_size=20)}
 CONFIG_KEYS = tuple(f.name for f in dataclasses.fields(Config))
 
 
@@ -114,7 +119,10 @@ class TuneSpec:
                                  + (f" and <= {high}" if high is not None else ""))
         out = dataclasses.replace(self, **changes)
         if "particles" in changes:
-            out = dataclasses.replace(out, options=out.options.replace(particles=changes["particles"]))
+            p = changes["particles"]
+            # fewer particles than contenders: every personal best is a contender
+            out = dataclasses.replace(out, options=out.options.replace(
+                particles=p, contenders=min(out.options.contenders, p)))
         out.check_size()
         return out
 
@@ -273,12 +281,13 @@ def from_spec(spec: Spec) -> TuneSpec:
                  inertia=("float", dict(lo=0)), cognitive=("float", dict(lo=0)),
                  social=("float", dict(lo=0)), velocity_clamp=("float", dict(lo=0, lo_open=True, hi=2)),
                  boundary=("str", dict(choices=BOUNDS_MODES)), reevaluate=("bool", {}),
+                 contenders=("int", dict(lo=0)), initial=("str", dict(choices=INITIAL)),
                  archive_size=("int", dict(lo=1)))
     for key, (kind, kw) in kinds.items():
         if key in pso:
             opt[key] = spec.value(k + (key,), kind, **kw)
-    if mode == "pareto":
-        opt.setdefault("archive_size", 20)
+    for key, value in FILE_DEFAULTS[mode].items():
+        opt.setdefault(key, min(value, particles) if key == "contenders" else value)
     with spec.converting(("pso",), OPTION_KEYS + ("particles",)):
         options = PSOOptions(particles=particles, objectives=2 if mode == "pareto" else 1, **opt)
     out = TuneSpec(name=name, description=description, path=str(path) if path else None,
