@@ -1,6 +1,7 @@
 """Benchmark of a realistic PSO tuning run (issue 5, Speed): 5 parameters (pso_public.toml:
-θ, n, δθ, α, β), 20 particles, 40 runs per evaluation with re-evaluation (2 x 20 x 40 =
-1600 episodes per iteration, one batched simulate call), 30 iterations, 180 s episodes,
+θ, n, δθ, α, β), 20 particles, 40 runs per evaluation with re-evaluation (Pareto mode
+re-evaluates every personal best: 2 x 20 x 40 = 1600 episodes per iteration, one batched
+simulate call), 30 iterations, 180 s episodes,
 then the final re-evaluation (archive + start + the paper's 4 settings, 200 runs each,
 in chunks of the iterations' batch of 1600 so the simulator compiles once).
 
@@ -106,7 +107,10 @@ def main() -> None:
                              FULL["particles"], FULL["runs"])
     if scaled:
         full_steps = int(FULL["horizon"] / spec.config.dt + 1e-9)
-        full_e = 2 * FULL["particles"] if spec.options.reevaluate else FULL["particles"]
+        full_opts = spec.options.replace(particles=FULL["particles"],
+                                         contenders=tunespec.FILE_DEFAULTS.get(spec.mode, {}).get(
+                                             "contenders", spec.options.contenders))
+        full_e = full_opts.rows
         full_iter = full_e * FULL["runs"] * full_steps / res["iteration_arena_steps_per_s"]
         # the full run's final re-evaluation: up to archive_size (Pareto) or
         # final_candidates (weighted) members + the start + the paper's settings, at the

@@ -187,6 +187,10 @@ def test_race_picks_the_truly_best_not_the_luckiest():
         assert count.sum() == 800
         wins.append(i)
     assert np.median(wins) <= 1
+    # fewer rows than candidates: the first (best-ranked) ones run, the budget is still used
+    for rows in (3, 8):
+        _, _, count = pso.race(lambda x: x[:, 0], cand, rows)
+        assert count.sum() == rows and count[0] > 0
 
 
 def test_budget_is_exact_and_defaults_beat_the_classic_swarm_under_noise():

@@ -74,7 +74,9 @@ def test_simulator_objective_fresh_runs_and_shape_errors(spec):
 
 def test_recipe_mjxswarm(spec):
     f = pso.SimulatorObjective(spec)
-    r = pso.minimize(f, f.bounds, particles=BATCH, budget=ROUNDS * BATCH, final_evaluations=0)
+    # (the docs' recipe with the defaults asks 20 + 5 rows per call; here one batch size)
+    r = pso.minimize(f, f.bounds, particles=BATCH, budget=ROUNDS * BATCH, final_evaluations=0,
+                     reevaluate=False)
     check(f, spec, r.x)
 
 

@@ -119,18 +119,22 @@ def race(f: Callable, candidates: np.ndarray, evaluations: int) -> tuple[int, np
     ceil(log2 K) rounds of equal budget; in each, the survivors are evaluated equally
     often and the better half (by the mean of all their fresh draws) goes on.
 
-    Rows the rounding leaves over go to the winner. With fewer rows than candidates
-    nothing is evaluated (counts all 0, winner 0). Returns (index of the winner, mean of
+    Candidates come best first (by the swarm's estimate): when a round has fewer rows
+    than survivors, only the first ones run in it. Rows the rounding leaves over go to
+    the winner, so exactly `evaluations` rows are used (none when it is 0). Returns (index of the winner, mean of
     each candidate's fresh draws (K,), +inf where none; draws per candidate (K,)). Only draws made here count: the swarm's own estimates carry the
     selection bias of having been picked as the lowest (the winner's curse)."""
     k = len(candidates)
     total = np.zeros(k)
     count = np.zeros(k, np.int64)
     alive = np.arange(k)
-    rounds = max(1, math.ceil(math.log2(k))) if k > 1 else 1
+    rounds = max(1, min(math.ceil(math.log2(k)), int(evaluations))) if k > 1 else 1
     left = int(evaluations)
     for r in range(rounds):
         per_round = left // (rounds - r)
+        if per_round < len(alive):
+            # fewer rows than survivors: the first ones (candidates come best first) get one
+            alive = alive[: max(1, per_round)]
         each = per_round // len(alive)
         if each < 1:
             break
