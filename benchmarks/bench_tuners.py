@@ -290,6 +290,9 @@ def machine() -> dict:
     try:
         info["git"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO,
                                      capture_output=True, text=True).stdout.strip()
+        info["git_dirty"] = bool(subprocess.run(["git", "status", "--porcelain", "mjxswarm",
+                                                 "benchmarks"], cwd=REPO, capture_output=True,
+                                                text=True).stdout.strip())
     except OSError:
         pass
     from importlib import metadata
