@@ -148,6 +148,19 @@ def t_pyswarms(f, lo, hi, budget, seed, batch=PARTICLES):
     return pos
 
 
+_ES_CACHE: dict = {}
+
+
+def _es(cls, population: int, dims: int):
+    """One evosax strategy object per (class, population, dims): its jitted ask/tell are
+    cached per object (static `self`), so seeds after the first compile nothing."""
+    import jax.numpy as jnp
+    key = (cls.__name__, population, dims)
+    if key not in _ES_CACHE:
+        _ES_CACHE[key] = cls(population_size=population, solution=jnp.zeros(dims, jnp.float32))
+    return _ES_CACHE[key]
+
+
 def t_evosax(which):
     def run(f, lo, hi, budget, seed, batch=PARTICLES):
         import jax
@@ -158,14 +171,14 @@ def t_evosax(which):
         mid = (lo_j + hi_j) / 2
         gens = budget // batch
         if which == "pso":
-            es = PSO(population_size=batch, solution=mid)
+            es = _es(PSO, batch, len(lo))
             params = es.default_params
             k0, key = jax.random.split(key)
             pop = lo_j + jax.random.uniform(k0, (batch, len(lo))) * (hi_j - lo_j)
             state = es.init(key, pop, jnp.asarray(f(np.asarray(pop)), jnp.float32), params)
             gens -= 1
         else:
-            es = CMA_ES(population_size=batch, solution=mid)
+            es = _es(CMA_ES, batch, len(lo))
             params = es.default_params.replace(std_init=float(np.mean(hi - lo)) / 4)
             k0, key = jax.random.split(key)
             state = es.init(k0, mid, params)
