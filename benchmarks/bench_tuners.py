@@ -406,8 +406,9 @@ def run_sim(args, tuners) -> "Any":
 
     import pandas as pd
 
-    from mjxswarm import simulate
+    from mjxswarm import compile_cache, simulate
     from mjxswarm.pso import tune, tunespec
+    compile_cache.enable()      # as the CLIs do: a second call compiles nothing
     rows = []
     for name in args.sim_files:
         spec = tunespec.load(REPO / "sweeps" / f"{name}.toml")
