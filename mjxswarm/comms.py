@@ -1,15 +1,23 @@
 """Public strategy: emissions, reception, and the stimulus update of eq. (1).
 
+Per control step, `sim.step` calls `hear` while sensing (what each robot hears of
+the emissions sent at the end of the previous step), `modulate` for eq. (1), and `emit`
+last (what each robot sends for the next step).
+
 Convention (docs/model.md): eq. (1) acts on the normalised stimulus s = sigma / W
 (W = camera width in px), so that s and the reception R are both in [0, 1]:
     s_new(c) = s(c) * (1 + beta) - alpha * R(c),   sigma_new = W * max(s_new, 0).
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
 
 from .config import Config
-from .numerics import ordered_sum
+from .numerics import ordered_sum, take_or_zero
+from .state import S2, SimState
 
 
 def _pair_strength(params, positions):
@@ -59,7 +67,7 @@ def reception_packets(config: Config, params, positions, vectors, packets):
     return jnp.where(count > 1, total / jnp.maximum(count, 1.0), total)
 
 
-def modulate(config: Config, params, stimulus, received):
+def modulate(config: Config, params, stimulus: jax.Array, received: jax.Array) -> jax.Array:
     """Eq. (1) on stimuli (R, C) px with reception (R, C); returns px, never negative.
     With alpha = beta = 0 (private strategies) the stimulus is unchanged."""
     w = config.camera_width
@@ -69,3 +77,33 @@ def modulate(config: Config, params, stimulus, received):
     if config.stimulus_cap == "camera":   # the reference controller clamps to [0, camera]
         out = jnp.minimum(out, stimulus)
     return out
+
+
+def hear(config: Config, params, state: SimState) -> jax.Array:
+    """(R, C) reception of each colour at each robot of the emissions in `state` (sent at
+    the end of the previous step), by Config.emission's rule."""
+    if config.emission == "sticky":
+        return reception_packets(config, params, state.pose[:, :2], state.emission_colours,
+                                 1 + (state.fsm == S2).astype(jnp.int32))
+    return reception(config, params, state.pose[:, :2], state.emission, state.chosen)
+
+
+class Emission(NamedTuple):
+    emission: jax.Array           # (R,) closeness sent by robots in S2 (stimulus / W), else 0
+    emission_colours: jax.Array   # (R, C) "sticky": each colour's last closeness sent; else (R, 0)
+
+
+def emit(config: Config, fsm: jax.Array, chosen: jax.Array, chosen_onehot: jax.Array,
+         stimulus: jax.Array, previous: jax.Array) -> Emission:
+    """What each robot broadcasts for the next step: a robot in S2 (fsm, chosen: the state
+    for the next step) sends its chosen colour's camera stimulus / W. "sticky" (the
+    reference controller): every robot keeps, per colour, the last closeness it sent for
+    it, updated on the colour chosen this step (chosen_onehot (R, C)) and never reset;
+    previous (R, C) those of the last step."""
+    w = config.camera_width
+    emission = jnp.where(fsm == S2, take_or_zero(stimulus, chosen) / w, 0.0)
+    if config.emission == "sticky":
+        colours = jnp.where(chosen_onehot, stimulus / w, previous)
+    else:
+        colours = previous
+    return Emission(emission=emission, emission_colours=colours)

@@ -1,6 +1,8 @@
 """Events (tasks): processing, completion, credit and respawn."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -65,7 +67,17 @@ def spawn(config: Config, key, robots_xy, shape=(), side_share=0.5):
     return xy, colour
 
 
-def process(config: Config, params, key, positions, events_xy, events_colour, events_work):
+class EventUpdate(NamedTuple):
+    events_xy: jax.Array       # (M, 2) m, after respawns
+    events_colour: jax.Array   # (M,)
+    events_work: jax.Array     # (M,) work left, 1 for a new event
+    processed: jax.Array       # (R, C) events credited to each robot this step, per colour
+    completed: jax.Array       # () events finished this step
+
+
+def process(config: Config, params, key: jax.Array, positions: jax.Array,
+            events_xy: jax.Array, events_colour: jax.Array,
+            events_work: jax.Array) -> EventUpdate:
     """One control step of event processing.
 
     An event loses `work_per_step` in each step with at least one robot in contact (more
@@ -73,8 +85,8 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     `config.work_per_robot` (as the reference supervisor does). A finished event is credited to the nearest robot in contact
     and respawns at a uniform position clear of the robots, with a uniform colour and
     full work.
-    positions (R, 2). Returns (events_xy, events_colour, events_work, processed (R, C)
-    counts credited this step, completed () count).
+    positions (R, 2). Returns an EventUpdate (a tuple: events_xy, events_colour,
+    events_work, processed (R, C) counts credited this step, completed () count).
     """
     dx = positions[:, None, 0] - events_xy[None, :, 0]
     dy = positions[:, None, 1] - events_xy[None, :, 1]
@@ -98,4 +110,4 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
-    return events_xy, events_colour, work, processed, int_sum(done)
+    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))

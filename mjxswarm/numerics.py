@@ -148,3 +148,9 @@ def exact_sum(x, axis: int = -1, resolution: float = 2.0**-24):
     step at 1). Terms must stay within +-2^31 * resolution (128 by default)."""
     q = jnp.round(jnp.asarray(x) / resolution).astype(jnp.int32)
     return int_sum(q, axis).astype(jnp.float32) * resolution
+
+
+def take_or_zero(values, index):
+    """values (R, C) at a per-row column index (R,): values[r, index[r]], 0 where the
+    index is -1 (a robot with no chosen colour)."""
+    return jnp.where(index >= 0, select(values, index, axis=1), 0.0)

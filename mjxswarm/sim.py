@@ -12,9 +12,8 @@ import pandas as pd
 
 from . import comms, controller, events, metrics, policy, sensing
 from .config import PARAM_NAMES, Config, Params
-from .numerics import select
 from .physics import backend
-from .state import S1, S2, S3, SimState
+from .state import S1, SimState
 
 
 def reset(config: Config, params: Params, key: jax.Array) -> SimState:
@@ -72,90 +71,83 @@ class StepInfo(NamedTuple):
     completed: jax.Array     # () events processed this step
 
 
-def _take(a, index):
-    """a (R, C) at per-robot colour index (R,); index -1 gives 0."""
-    return jnp.where(index >= 0, select(a, index, axis=1), 0.0)
+class Perception(NamedTuple):
+    """What the robots sense at the start of a step (R robots, C colours)."""
+    stimulus: jax.Array    # (R, C) px, each colour's largest run in the camera row
+    centre: jax.Array      # (R, C) centre pixel of that run (image centre when absent)
+    ir: jax.Array          # (R, 8) IR readings
+    reception: jax.Array   # (R, C) in [0, 1], neighbours' emissions heard
+    modulated: jax.Array   # (R, C) px, the modulated stimulus of eq. (1)
 
 
-def step(config: Config, params: Params, state: SimState) -> tuple[SimState, StepInfo]:
-    """One 64 ms control step: sense -> decide -> act -> physics -> events.
-    Returns (new state, StepInfo)."""
-    key, k_choice, k_events = jax.random.split(state.key, 3)
-    w = config.camera_width
-    # sense
-    size, centre = sensing.all_stimuli(config, state.pose, state.events_xy, state.events_colour)
-    if config.camera_period > 1:   # a new image every camera_period steps, else the last one
+def sense(config: Config, params: Params, state: SimState) -> Perception:
+    """Camera stimuli (a new image every camera_period steps, else the last one), IR,
+    reception of the emissions of the last step, and eq. (1)."""
+    stimulus, centre = sensing.all_stimuli(config, state.pose, state.events_xy,
+                                           state.events_colour)
+    if config.camera_period > 1:
         fresh = (state.t % config.camera_period) == 0
-        size = jnp.where(fresh, size, state.stimulus)
+        stimulus = jnp.where(fresh, stimulus, state.stimulus)
         centre = jnp.where(fresh, centre, state.centre)
     ir = sensing.ir_readings(config, state.pose)
-    if config.emission == "sticky":
-        received = comms.reception_packets(config, params, state.pose[:, :2], state.emission_colours,
-                                           1 + (state.fsm == S2).astype(jnp.int32))
-    else:
-        received = comms.reception(config, params, state.pose[:, :2], state.emission, state.chosen)
-    sigma = comms.modulate(config, params, size, received)
-    # decide
-    in_s1, in_s2 = state.fsm == S1, state.fsm == S2
-    probability = policy.response_probability(sigma, state.thresholds, params.steepness,
-                                              config.zero_threshold_responds)
-    pick = policy.choose(config, k_choice, probability, sigma)
-    start = in_s1 & (pick >= 0)
-    # a choice only after search_delay unsuccessful search steps since entering S1 (the
-    # controller of figs. 9/10: steps > STEPS_SEARCH = 18, i.e. 19)
-    start = start & (state.searched.astype(jnp.float32) >= params.search_delay)
-    thresholds = policy.adapt_search(params, state.thresholds, in_s1 & ~start)
-    chosen = jnp.where(start, pick, state.chosen)
-    going = in_s2 | start
-    lost = going & (_take(sigma, chosen) < params.lost_threshold)
-    arrive = going & ~lost & (_take(size, chosen) > params.perform_threshold)
-    fsm = jnp.where(start, S2, state.fsm)
-    fsm = jnp.where(lost, S1, jnp.where(arrive, S3, fsm))
-    chosen = jnp.where(lost, -1, chosen)
-    timer = jnp.where(arrive, params.process_steps.astype(jnp.int32), state.timer)
-    # act + physics
-    target = jnp.where(chosen >= 0, _take(centre, chosen), (w - 1) / 2.0)
-    wheels = controller.wheel_speeds(config, params, fsm, target, ir)
+    reception = comms.hear(config, params, state)
+    modulated = comms.modulate(config, params, stimulus, reception)
+    return Perception(stimulus=stimulus, centre=centre, ir=ir, reception=reception,
+                      modulated=modulated)
+
+
+class Motion(NamedTuple):
+    physics: Any          # the backend's state after the step
+    pose: jax.Array       # (R, 3) after the step
+    moved: jax.Array      # (R,) m, straight-line distance of the step
+
+
+def move(config: Config, state: SimState, wheels: jax.Array) -> Motion:
+    """One control step of physics from the wheel speeds (R, 2) steps/s."""
     physics, pose = backend(config).step(config, state.physics, wheels)
     step_x, step_y = pose[:, 0] - state.pose[:, 0], pose[:, 1] - state.pose[:, 1]
     moved = jnp.sqrt(step_x * step_x + step_y * step_y)                      # (R,) m
-    # events
-    ev_xy, ev_colour, ev_work, processed, done = events.process(
-        config, params, k_events, pose[:, :2], state.events_xy, state.events_colour,
-        state.events_work)
-    # S3 countdown, then the emissions heard next step
-    state_steps = state.state_steps + (fsm[:, None] == jnp.arange(3)).astype(jnp.int32)
-    timer = jnp.where(fsm == S3, timer - 1, timer)
-    finished = (fsm == S3) & (timer <= 0)
-    chosen_1h = chosen[:, None] == jnp.arange(config.n_colours)              # (R, C), none at -1
-    if config.adapt_on == "fsm":    # reference: +1 on S3 -> S1, specialisation on S2 -> S3
-        performed = (finished[:, None] & chosen_1h).astype(jnp.int32)
-        reached = (arrive[:, None] & chosen_1h).astype(jnp.int32)
-        thresholds = policy.adapt_task(params, thresholds, performed, reached, config.spec_floor)
-    else:
-        thresholds = policy.adapt_task(params, thresholds, processed, floor=config.spec_floor)
-    next_fsm = jnp.where(finished, S1, fsm)
-    next_chosen = jnp.where(finished, -1, chosen)
-    # S1 steps done since entering S1 (the step that enters it does not count, as in the
-    # reference controller's `steps`)
-    searched = jnp.where((next_fsm == S1) & in_s1 & ~start, state.searched + 1, 0)
-    emission = jnp.where(next_fsm == S2, _take(size, next_chosen) / w, 0.0)
-    if config.emission == "sticky":   # the code: the chosen colour's entry, never reset
-        emission_colours = jnp.where(chosen_1h, size / w, state.emission_colours)
-    else:
-        emission_colours = state.emission_colours
+    return Motion(physics=physics, pose=pose, moved=moved)
+
+
+def step(config: Config, params: Params, state: SimState) -> tuple[SimState, StepInfo]:
+    """One 64 ms control step, the paper's control loop:
+    sense -> decide -> act -> physics -> events -> finish and emit.
+    Returns (new state, StepInfo)."""
+    key, k_choice, k_events = jax.random.split(state.key, 3)
+    with jax.named_scope("sense"):
+        seen = sense(config, params, state)
+    with jax.named_scope("decide"):
+        decision = controller.decide(config, params, state, seen.stimulus, seen.modulated,
+                                     k_choice)
+    with jax.named_scope("act"):
+        action = controller.act(config, params, decision, seen.centre, seen.ir)
+    with jax.named_scope("physics"):
+        motion = move(config, state, action.wheels)
+    with jax.named_scope("events"):
+        ev = events.process(config, params, k_events, motion.pose[:, :2], state.events_xy,
+                            state.events_colour, state.events_work)
+    with jax.named_scope("finish"):
+        progress = controller.finish(config, params, state, decision, ev.processed)
+    with jax.named_scope("emit"):
+        sent = comms.emit(config, progress.fsm, progress.chosen, decision.chosen_onehot,
+                          seen.stimulus, state.emission_colours)
+    kept = config.camera_period > 1   # the last image, for the steps without a new one
     new = SimState(
-        pose=pose, fsm=next_fsm, chosen=next_chosen, timer=timer, searched=searched,
-        stimulus=size if config.camera_period > 1 else state.stimulus,
-        centre=centre if config.camera_period > 1 else state.centre, thresholds=thresholds,
-        emission=emission, emission_colours=emission_colours, events_xy=ev_xy,
-        events_colour=ev_colour, events_work=ev_work,
-        tasks=state.tasks + processed, distance=state.distance + moved,
-        state_steps=state_steps, completed=state.completed + done, t=state.t + 1, key=key,
-        physics=physics)
-    info = StepInfo(pose=pose, fsm=fsm, chosen=chosen, stimulus=size, stimulus_mod=sigma,
-                    thresholds=thresholds, wheels=wheels, events_xy=state.events_xy,
-                    events_colour=state.events_colour, completed=done)
+        pose=motion.pose, fsm=progress.fsm, chosen=progress.chosen, timer=progress.timer,
+        searched=progress.searched,
+        stimulus=seen.stimulus if kept else state.stimulus,
+        centre=seen.centre if kept else state.centre, thresholds=progress.thresholds,
+        emission=sent.emission, emission_colours=sent.emission_colours,
+        events_xy=ev.events_xy, events_colour=ev.events_colour, events_work=ev.events_work,
+        tasks=state.tasks + ev.processed, distance=state.distance + motion.moved,
+        state_steps=progress.state_steps, completed=state.completed + ev.completed,
+        t=state.t + 1, key=key, physics=motion.physics)
+    info = StepInfo(pose=motion.pose, fsm=decision.fsm, chosen=decision.chosen,
+                    stimulus=seen.stimulus, stimulus_mod=seen.modulated,
+                    thresholds=progress.thresholds, wheels=action.wheels,
+                    events_xy=state.events_xy, events_colour=state.events_colour,
+                    completed=ev.completed)
     return new, info
 
 

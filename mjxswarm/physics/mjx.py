@@ -37,7 +37,7 @@ import jax.numpy as jnp
 
 from .. import _gl
 from ..config import Config
-from ..controller import twist
+from .kinematics import twist
 
 ROBOT_MASS = 0.15       # kg, e-puck (issue 4: "about 0.15 kg")
 WALL_HEIGHT = 0.08      # m: taller than the highest point row 18 reaches (~0.067 m)

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import Config
-from ..controller import twist
+from .kinematics import twist
 from ..numerics import exact_sum
 
 
