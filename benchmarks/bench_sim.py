@@ -5,11 +5,21 @@ call, timed separately), one warm-up, then the median of --repeats timed calls, 
 ended by block_until_ready. Usage:
 
     python benchmarks/bench_sim.py [--batch 256 1024 4096 16384 65536] [--steps 281]
-                                   [--camera occlusion interval] [--backend planar]
+                                   [--camera occlusion interval] [--backend planar|mjx]
+                                   [--substeps 8] [--best]
+
+The MJX backend (formerly benchmarks/bench_mjx.py): --backend mjx, with --substeps for
+`Config.mjx_substeps` and --best to report the best call rather than the median (as
+bench_mjx did). Every call runs `mjxswarm.evaluate_fn` with the default execution plan
+for its batch (`mjxswarm.plan_for`).
 """
 from __future__ import annotations
 
-import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "disable")  # physics only: no OpenGL needed (or wanted)
+
+import argparse  # noqa: E402
 import json
 import statistics
 import time
@@ -20,14 +30,13 @@ import numpy as np
 
 import mjxswarm as mx
 from mjxswarm import presets
-from mjxswarm.sim import _evaluate
 
 
-def measure(config, batch, repeats):
+def measure(config, batch, repeats, best=False):
     params = jax.tree_util.tree_map(lambda a: np.repeat(a[None], batch, 0), presets.get("fig9a").params)
     keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
     t0 = time.perf_counter()
-    compiled = _evaluate.lower(config, params, keys).compile()
+    compiled = mx.evaluate_fn(config, batch=batch).lower(params, keys).compile()
     compile_s = time.perf_counter() - t0
     jax.block_until_ready(compiled(params, keys))  # warm-up
     times = []
@@ -36,7 +45,8 @@ def measure(config, batch, repeats):
         t0 = time.perf_counter()
         jax.block_until_ready(compiled(params, keys))
         times.append(time.perf_counter() - t0)
-    run_s = statistics.median(times)
+    assert np.all(np.isfinite(np.asarray(compiled(params, keys)["distance_m"])))
+    run_s = min(times) if best else statistics.median(times)
     return compile_s, run_s, batch * config.n_steps / run_s
 
 
@@ -47,17 +57,22 @@ def main():
     ap.add_argument("--camera", nargs="+", default=["occlusion"], choices=["occlusion", "interval"])
     ap.add_argument("--backend", default="planar", choices=["planar", "mjx"])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--substeps", type=int, default=None, help="mjx substeps (default: Config's)")
+    ap.add_argument("--best", action="store_true", help="best of the repeats instead of the median")
     ap.add_argument("--json", help="also write the results to this JSON file")
     args = ap.parse_args()
     dev = jax.devices()[0]
     print(f"device: {dev.platform} {getattr(dev, 'device_kind', '')} x{jax.device_count()}; "
-          f"jax {jax.__version__}; {args.steps} steps per run; setting fig9a")
+          f"jax {jax.__version__}; {args.steps} steps per run; setting fig9a; "
+          f"{'best' if args.best else 'median'} of {args.repeats} calls")
     print(f"{'backend':8s} {'camera':10s} {'batch':>7s} {'compile s':>10s} {'run s':>8s} {'arena-steps/s':>15s}")
     rows = []
     for camera in args.camera:
         for b in args.batch:
             config = mx.Config(horizon_s=args.steps * 0.064 + 1e-6, camera=camera, backend=args.backend)
-            c, r, rate = measure(config, b, args.repeats)
+            if args.substeps:
+                config = config.replace(mjx_substeps=args.substeps)
+            c, r, rate = measure(config, b, args.repeats, args.best)
             rows.append(dict(backend=args.backend, camera=camera, batch=b, steps=config.n_steps,
                              compile_s=c, run_s=r, arena_steps_per_s=rate))
             print(f"{args.backend:8s} {camera:10s} {b:7d} {c:10.2f} {r:8.3f} {rate:15,.0f}", flush=True)

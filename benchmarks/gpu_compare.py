@@ -5,7 +5,8 @@
 
 Each SRC_DIR is a checkout (or `git archive` export) of mjxswarm; each is measured in its
 own Python process with PYTHONPATH=SRC_DIR, so revisions can be compared on the same
-warm machine (setting fig9a, occluding camera, `sim._evaluate` as `bench_sim.py` times
+warm machine (setting fig9a, occluding camera, `sim.evaluate_fn` with its default plan,
+or `sim._evaluate` in trees from before it, as `bench_sim.py` times
 it: compile apart, one warm-up, median of --repeats calls). --rounds 2 alternates the
 trees twice (A B A B) to show the spread. --profile adds GPU kernel time per step
 (jax.profiler, one call) and the largest kernels; --hlo DIR writes each tree's compiled
@@ -25,13 +26,19 @@ from collections import defaultdict
 import jax, jax.numpy as jnp, numpy as np
 import mjxswarm as mx
 from mjxswarm import presets
-from mjxswarm.sim import _evaluate
 batch, steps, repeats, profile, hlo = json.loads(sys.argv[1])
 config = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+try:   # trees with the execution plan (issue 15): the public jitted form, default plan
+    from mjxswarm.sim import evaluate_fn
+    fn = evaluate_fn(config, batch=batch)
+    lower = fn.lower
+except ImportError:   # older trees
+    from mjxswarm.sim import _evaluate
+    lower = lambda p, k: _evaluate.lower(config, p, k)
 params = jax.tree_util.tree_map(lambda a: np.repeat(a[None], batch, 0), presets.get("fig9a").params)
 keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
 t0 = time.perf_counter()
-compiled = _evaluate.lower(config, params, keys).compile()
+compiled = lower(params, keys).compile()
 compile_s = time.perf_counter() - t0
 if hlo:
     with gzip.open(hlo, "wt") as f:

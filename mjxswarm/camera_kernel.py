@@ -4,9 +4,9 @@ Same computation as `sensing.camera_masks` (span masks and pairwise occlusion, s
 written per arena with each quantity a vector over a block of arenas, so that the whole
 camera runs in registers: XLA splits it into five kernels that pass (arenas, objects,
 events, robots) arrays through memory (about 200 us per step at batch 65536 on an H100,
-docs/performance.md). `arena_masks` is what the simulation calls on a GPU: unbatched, or
-under `vmap` over fewer than KERNEL_MIN_BATCH arenas, it is the XLA form; over more, this
-kernel. Both give the same bits (checked on an H100: 0 of 1.7e7 pixels differ at batch
+docs/performance.md). `arena_masks` is what the simulation calls where its execution plan
+chose the kernel (`execution.Plan.camera`, one GPU and large batches): unbatched, or under
+`vmap` over fewer than `min_batch` arenas, it is the XLA form; over more, this kernel. Both give the same bits (checked on an H100: 0 of 1.7e7 pixels differ at batch
 65536, benchmarks/check_camera_kernel.py; tests/test_gpu.py asserts it on random scenes,
 run on a GPU machine with `pytest -m gpu`). On other
 platforms the kernel runs in Pallas' interpreter, for tests only (tests/test_camera_kernel.py
@@ -25,16 +25,14 @@ import numpy as np
 from jax.custom_batching import custom_vmap
 from jax.experimental import pallas as pl
 
-from . import sensing
+from . import execution, sensing
 from .config import Config
 
 # Arenas per program: one per thread of 4 warps.
 BLOCK = 128
-# Smallest batch of arenas that runs the kernel. Measured on an H100 (whole simulator,
-# docs/performance.md): kernel 1.58e7, 5.09e7, 1.36e8, 2.17e8 arena-steps/s at 1024, 4096,
-# 16384, 65536 arenas; XLA form 2.11e7, 6.89e7, -, 1.47e8. Small batches fill too few
-# of the GPU's 132 multiprocessors with blocks of 128 arenas.
-KERNEL_MIN_BATCH = 16384
+# Smallest batch of arenas the simulator's default plan runs the kernel for (measured,
+# see execution.py, where it is defined).
+KERNEL_MIN_BATCH = execution.KERNEL_MIN_BATCH
 
 
 def _pow2(n: int) -> int:
@@ -133,9 +131,11 @@ def batched_masks(config: Config, poses, events_xy, events_colour):
     return words[..., 0], words[..., 1]
 
 
-def arena_masks(config: Config, poses, events_xy, events_colour):
+def arena_masks(config: Config, poses, events_xy, events_colour,
+                min_batch: int = KERNEL_MIN_BATCH):
     """Camera masks (lo, hi), each (R, C) uint32, of every robot of one arena: poses (R, 3),
-    events_xy (M, 2), events_colour (M,). Under `vmap` over arenas: `batched_masks`."""
+    events_xy (M, 2), events_colour (M,). Under `vmap` over at least `min_batch` arenas:
+    `batched_masks` (the simulator passes 1 where its plan chose the kernel)."""
 
     def xla(poses, events_xy, events_colour):
         return sensing.arena_camera_masks(config, poses, events_xy, events_colour)
@@ -145,7 +145,7 @@ def arena_masks(config: Config, poses, events_xy, events_colour):
     @masks.def_vmap
     def _(axis_size, in_batched, poses, events_xy, events_colour):
         args = (poses, events_xy, events_colour)
-        if axis_size < KERNEL_MIN_BATCH:
+        if axis_size < min_batch:
             return jax.vmap(xla, in_axes=[0 if b else None for b in in_batched])(*args), (True, True)
         args = [a if b else jnp.broadcast_to(a, (axis_size,) + a.shape)
                 for a, b in zip(args, in_batched)]

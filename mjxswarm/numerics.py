@@ -14,18 +14,23 @@ Two reasons, both measured:
   candidate 0.14 ms. A chain of elementwise ops fuses into its neighbours instead.
 Integer sums, min/max, arg-min and logical reductions are exact in any order, so the
 chains give the same bits as `jnp.sum`, `jnp.min`, `jnp.argmin`, `jnp.any`, ... would;
-on CPUs those XLA reductions are used instead (`_native`), because there the chains
-fuse too greedily and recompute their inputs (measured: a full step 2.2x slower).
+on CPUs those XLA reductions are used instead, because there the chains fuse too
+greedily and recompute their inputs (measured: a full step 2.2x slower). Which form is
+used is the execution plan's choice (`execution.Plan.reductions`), made once per call
+from the devices, outside the traced code.
 """
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 
+from . import execution
+
 
 def _native() -> bool:
-    """Exact reductions as XLA reduce ops (CPU) rather than elementwise chains (GPU)."""
-    return jax.default_backend() == "cpu"
+    """Exact reductions as XLA reduce ops (plan "native", CPUs) rather than elementwise
+    chains ("chains", GPUs)."""
+    return execution.current().reductions == "native"
 
 
 def _terms(x, axis: int):

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_LUT_VALUE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config
+from . import execution
 from .geometry import ray_circle_distance, ray_wall_distance
 from .numerics import argmin_first, chain_min, chain_or, select
 
@@ -135,8 +136,9 @@ def _materialise(*arrays):
     """The (K,) arrays unchanged, but computed once. XLA's CPU compiler would otherwise
     fuse their arithmetic into each of its consumers and redo it there; a scatter is never
     fused into its consumers (optimization_barrier is dropped before fusion on CPU). On a
-    GPU recomputing is cheaper than the scatter, so it applies to CPUs only."""
-    if jax.default_backend() != "cpu":
+    GPU recomputing is cheaper than the scatter, so it applies where the execution plan
+    says (`Plan.materialise`, CPUs)."""
+    if not execution.current().materialise:
         return arrays
     index = jnp.arange(arrays[0].shape[0])
     return tuple(jnp.zeros_like(a).at[index].set(a, unique_indices=True) for a in arrays)
@@ -340,11 +342,11 @@ def all_stimuli(config: Config, poses, events_xy, events_colour):
     """Camera stimuli of every robot: (size (R, C), centre (R, C))."""
     if config.camera == "interval":
         return jax.vmap(lambda p: interval_stimuli(config, p, events_xy, events_colour))(poses)
-    if jax.default_backend() == "gpu" and jax.device_count() == 1:
-        # one kernel for the whole camera under vmap over large batches (camera_kernel.py);
-        # it has no sharding rule, so several devices keep the XLA form
+    if execution.current().camera == "kernel":
+        # one kernel for the whole camera of the vmapped batch (camera_kernel.py); the plan
+        # picks it on one GPU for large batches (it has no sharding rule)
         from .camera_kernel import arena_masks
-        masks = arena_masks(config, poses, events_xy, events_colour)
+        masks = arena_masks(config, poses, events_xy, events_colour, min_batch=1)
     else:
         masks = arena_camera_masks(config, poses, events_xy, events_colour)
     return mask_stimuli(masks, config.camera_width)

@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from . import comms, controller, events, metrics, policy, sensing
+from . import comms, controller, events, execution, metrics, presets, sensing
 from .config import PARAM_NAMES, Config, Params
+from .execution import Plan, plan_for
 from .physics import backend
 from .state import S1, SimState
 
@@ -104,7 +105,11 @@ class Motion(NamedTuple):
 
 def move(config: Config, state: SimState, wheels: jax.Array) -> Motion:
     """One control step of physics from the wheel speeds (R, 2) steps/s."""
-    physics, pose = backend(config).step(config, state.physics, wheels)
+    tuning = execution.current().mjx
+    if config.backend == "mjx" and tuning is not None:   # the plan's solver settings
+        physics, pose = backend(config).step(config, state.physics, wheels, tuning)
+    else:
+        physics, pose = backend(config).step(config, state.physics, wheels)
     step_x, step_y = pose[:, 0] - state.pose[:, 0], pose[:, 1] - state.pose[:, 1]
     moved = jnp.sqrt(step_x * step_x + step_y * step_y)                      # (R,) m
     return Motion(physics=physics, pose=pose, moved=moved)
@@ -151,14 +156,19 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
     return new, info
 
 
-def final_state(config: Config, params: Params, key: jax.Array, unroll: int = 1) -> SimState:
+def final_state(config: Config, params: Params, key: jax.Array,
+                unroll: int | None = None) -> SimState:
     """Run one episode of config.n_steps steps, keeping only the final state. `unroll`
-    steps per iteration of the loop: a speed setting only, the steps are the same."""
+    steps per iteration of the loop (default: the execution plan's): a speed setting
+    only, the steps are the same."""
     return run_from(config, params, reset(config, params, key), unroll)
 
 
-def run_from(config: Config, params: Params, state: SimState, unroll: int = 1) -> SimState:
+def run_from(config: Config, params: Params, state: SimState,
+             unroll: int | None = None) -> SimState:
     """config.n_steps steps from `state`; the final state."""
+    unroll = execution.current().unroll if unroll is None else unroll
+
     def body(state, _):
         return step(config, params, state)[0], None
     state, _ = jax.lax.scan(body, state, None, length=config.n_steps, unroll=unroll)
@@ -177,10 +187,15 @@ def carry_controllers(fresh: SimState, previous: SimState) -> SimState:
     return fresh._replace(**{f: getattr(previous, f) for f in CONTROLLER_FIELDS})
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _evaluate_chained(config, params, keys):
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _evaluate_chained(config, plan, params, keys):
     """Metrics of K chained runs of each of S settings: params (S,), keys (S, K, 2);
     run k starts with the controllers as run k - 1 ended. Returns (S, K) arrays."""
+    with execution.active(plan):
+        return _chained(config, params, keys)
+
+
+def _chained(config, params, keys):
     def one_setting(p, ks):
         first = final_state(config, p, ks[0])
 
@@ -193,18 +208,13 @@ def _evaluate_chained(config, params, keys):
     return jax.vmap(one_setting)(params, keys)
 
 
-def _scan_unroll(batch: int) -> int:
-    """Control steps per loop iteration for a batch of `batch` arenas: 4 for large
-    batches on GPUs, which spreads the loop's fixed cost per iteration over more steps
-    (measured on an H100 at batch 65536: 1.47e8 vs 1.39e8 arena-steps/s), for 2-3x the
-    compile time; 1 elsewhere (at batch 1024 on the H100 about 2.1e7 either way, in
-    separate calls: not worth the compile time; on CPUs it gains nothing)."""
-    from .camera_kernel import KERNEL_MIN_BATCH
-    return 4 if jax.default_backend() == "gpu" and batch >= KERNEL_MIN_BATCH else 1
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _rollout(config, plan, params, key):
+    with execution.active(plan):
+        return _trajectory(config, params, key)
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _rollout(config, params, key):
+def _trajectory(config, params, key):
     def body(state, _):
         return step(config, params, state)
     state0 = reset(config, params, key)
@@ -219,9 +229,10 @@ class Rollout(NamedTuple):
     metrics: dict
 
 
-def rollout(config: Config, params: Params, key: jax.Array) -> Rollout:
+def rollout(config: Config, params: Params, key: jax.Array, plan: Plan | None = None) -> Rollout:
     """One run with its full trajectory (poses, FSM states, stimuli, thresholds, events
-    per step). params must be a single setting; key a PRNG key (e.g. `run_key(0, 0, 0)`)."""
+    per step). params must be a single setting; key a PRNG key (e.g. `run_key(0, 0, 0)`).
+    plan: the execution plan (default `plan_for(config, 1)`)."""
     if not isinstance(params, Params):
         raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
     if params.batch_size is not None:
@@ -236,7 +247,8 @@ def rollout(config: Config, params: Params, key: jax.Array) -> Rollout:
             f"GiB; the limit is {limit / 2**30:.1f} GiB (half this machine's memory): shorten "
             f"horizon_s to at most {limit // per_step * config.dt:.6g} s, or use simulate "
             "(final states only)")
-    initial, final, traj = _rollout(config, params, key)
+    plan = plan_for(config, 1) if plan is None else plan
+    initial, final, traj = _rollout(config, plan, params, key)
     m = {k: np.asarray(v).item() for k, v in metrics.run_metrics(config, final).items()}
     return Rollout(initial, final, traj, m)
 
@@ -297,11 +309,19 @@ def run_key(seed: int, setting: int, run: int) -> jax.Array:
     return jax.random.fold_in(jax.random.fold_in(base, setting), run)
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _evaluate(config, params, keys):
+def _metrics_of(config: Config, params: Params, keys: jax.Array) -> dict:
+    """Metrics (B,) of a batch of runs, params (B,), keys (B, 2), under the active plan."""
     def one(p, k):
-        return metrics.run_metrics(config, final_state(config, p, k, _scan_unroll(keys.shape[0])))
+        return metrics.run_metrics(config, final_state(config, p, k))
     return jax.vmap(one)(params, keys)
+
+
+def _planned_metrics(config, plan, params, keys):
+    with execution.active(plan):
+        return _metrics_of(config, params, keys)
+
+
+_evaluate_planned = jax.jit(_planned_metrics, static_argnums=(0, 1))
 
 
 def _batch_sharding(n_devices: int):
@@ -336,12 +356,14 @@ def _place(params: Params, keys, n_dev: int):
     return params, keys
 
 
-def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | None = None) -> dict:
+def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | None = None,
+             plan: Plan | None = None) -> dict:
     """Metrics of a flat batch: params with leading axis B, keys (B,) (or (B, 2) raw).
 
     The batch is split over `devices` (default: all local devices) along its axis, padded
     to a multiple of the device count; each run's result depends only on its own params
-    and key. Returns numpy arrays (B,).
+    and key. plan: the execution plan (default `plan_for` this batch and these devices).
+    Returns numpy arrays (B,); `evaluate_fn` gives a jittable form returning JAX arrays.
     """
     b = params.batch_size
     if b is None:
@@ -349,12 +371,48 @@ def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | Non
     keys = jnp.asarray(keys)
     if keys.shape[0] != b:
         raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
-    params, keys = _place(params, keys, _n_devices(devices))
-    out = _evaluate(config, params, keys)
+    n_dev = _n_devices(devices)
+    params, keys = _place(params, keys, n_dev)
+    plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
+    out = _evaluate_planned(config, plan, params, keys)
     return {k: np.asarray(out[k])[:b] for k in metrics.metric_names(config)}
 
 
-def compile_evaluate(config: Config, batch: int, devices: int | None = None) -> Any:
+def evaluate_fn(config: Config, plan: Plan | None = None, *, batch: int = 1,
+                devices: int = 1) -> Callable[[Params, jax.Array], dict]:
+    """A jitted function (params (B,), keys (B, 2)) -> {metric: JAX array (B,)}, the
+    metrics of B runs, usable inside a user's `jit`, `vmap` or `scan` (e.g. an objective
+    built from the metrics). plan: the execution plan (default `plan_for(config, batch,
+    devices)`, resolved now, not inside the trace: pass the per-call batch for the
+    fastest form on GPUs). Same results as `evaluate` for the same params and keys."""
+    if not isinstance(config, Config):
+        raise TypeError(f"config must be mjxswarm.Config, got {type(config).__name__}")
+    plan = plan_for(config, batch, devices) if plan is None else plan
+    return jax.jit(functools.partial(_planned_metrics, config, plan))
+
+
+def rollouts(config: Config, params: Params, keys: jax.Array,
+             plan: Plan | None = None) -> Rollout:
+    """Full trajectories of B runs: params (B,), keys (B, 2). A `Rollout` whose every
+    field has a leading (B,) axis (trajectory: (B, T, ...)); metrics JAX arrays (B,).
+    Jittable (config and plan static). Memory: B x config.n_steps steps of StepInfo."""
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
+    b = params.batch_size
+    if b is None:
+        raise ValueError("rollouts needs a batched Params (leading axis B); for one run use "
+                         "rollout")
+    if keys.shape[0] != b:
+        raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
+    plan = plan_for(config, b) if plan is None else plan
+    with execution.active(plan):
+        initial, final, traj = jax.vmap(lambda p, k: _trajectory(config, p, k))(params, keys)
+        m = metrics.run_metrics(config, final)
+    return Rollout(initial, final, traj, m)
+
+
+def compile_evaluate(config: Config, batch: int, devices: int | None = None,
+                     plan: Plan | None = None) -> Any:
     """Compile `evaluate` for batches of `batch` runs ahead of the first call (the jit
     cache is shared, so the next `evaluate` of that size does not compile again).
     Returns the compiled executable's `memory_analysis()` (per device; None where the
@@ -363,8 +421,10 @@ def compile_evaluate(config: Config, batch: int, devices: int | None = None) -> 
         raise ValueError(f"batch={batch!r} is out of range: allowed an integer >= 1")
     params = Params.stack([Params()] * int(batch))
     keys = jax.vmap(lambda r: run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
-    params, keys = _place(params, keys, _n_devices(devices))
-    compiled = _evaluate.lower(config, params, keys).compile()
+    n_dev = _n_devices(devices)
+    params, keys = _place(params, keys, n_dev)
+    plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
+    compiled = _evaluate_planned.lower(config, plan, params, keys).compile()
     try:
         return compiled.memory_analysis()
     except Exception:  # not every backend implements it
@@ -375,7 +435,8 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
                   seed: int = 0, *, settings: np.ndarray | None = None,
                   labels: Sequence[str] | None = None, batch: int | None = None,
                   devices: int | None = None,
-                  progress: Callable[[int], Any] | None = None) -> pd.DataFrame:
+                  progress: Callable[[int], Any] | None = None,
+                  plan: Plan | None = None) -> pd.DataFrame:
     """The episodes named by (setting, run) pairs, one row each, in `simulate`'s columns.
 
     params: a batch of S settings; setting (N,): each row's index into it; run (N,): each
@@ -385,7 +446,8 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     callers with varying sizes reuse one compiled program; default one call of N. A run's
     result depends only on (seed, its setting's id, its run number) and its parameters.
     progress: called with the number of episodes finished after each call (e.g. a tqdm
-    bar's update).
+    bar's update). plan: the execution plan of every call (default `plan_for` each call's
+    batch and devices).
     """
     if not isinstance(params, Params):
         raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
@@ -417,10 +479,10 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
         jnp.asarray(ids[setting], jnp.uint32), jnp.asarray(run, jnp.uint32))
     parts = []
     if config.chain_runs:
-        parts.append(_chained_rows(config, params, setting, run, ids, seed))
+        parts.append(_chained_rows(config, params, setting, run, ids, seed, plan))
     for start in range(0, n if not config.chain_runs else 0, size):
         take = np.minimum(np.arange(start, start + size), n - 1)   # pad the last call
-        out = evaluate(config, flat[take], keys[take], devices=devices)
+        out = evaluate(config, flat[take], keys[take], devices=devices, plan=plan)
         parts.append({k: v[: min(size, n - start)] for k, v in out.items()})
         if progress is not None:
             progress(min(size, n - start))
@@ -436,7 +498,7 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     return pd.DataFrame(table)
 
 
-def _chained_rows(config, params, setting, run, ids, seed) -> dict:
+def _chained_rows(config, params, setting, run, ids, seed, plan=None) -> dict:
     """Metrics of the (setting, run) rows with chained runs: each needed setting's runs
     0 .. max(run) in sequence (one call), so a row still depends only on (seed, its
     setting's id, its run number) and its parameters, whatever rows are asked with it."""
@@ -444,7 +506,8 @@ def _chained_rows(config, params, setting, run, ids, seed) -> dict:
     k = int(run.max()) + 1
     keys = jax.vmap(lambda si: jax.vmap(lambda ri: run_key(seed, si, ri))(
         jnp.arange(k, dtype=jnp.uint32)))(jnp.asarray(ids[needed], jnp.uint32))
-    out = _evaluate_chained(config, params[needed], keys)
+    plan = plan_for(config, len(needed)) if plan is None else plan
+    out = _evaluate_chained(config, plan, params[needed], keys)
     row = np.searchsorted(needed, setting)
     return {m: np.asarray(out[m])[row, run] for m in metrics.metric_names(config)}
 
@@ -465,14 +528,42 @@ def _calls_fit(config: Config, n_dev: int) -> int:
     return max(1, budget // per_arena) * n_dev
 
 
-def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
+def _as_params(params: Any, labels: Sequence[str] | None):
+    """params given as Params, a Preset, a preset name, or a list of Presets / names:
+    (Params, labels), the labels defaulting to the presets' names."""
+    if isinstance(params, Params):
+        return params, labels
+    items = [params] if isinstance(params, (str, presets.Preset)) else params
+    if not isinstance(items, (list, tuple)) or not items:
+        raise TypeError("params must be mjxswarm.Params, a Preset, a preset name or a "
+                        f"non-empty list of those, got {type(params).__name__}")
+    chosen = []
+    for item in items:
+        if isinstance(item, str):
+            item = presets.get(item)
+        elif isinstance(item, Params):
+            item = presets.Preset("", "", item, None)
+        elif not isinstance(item, presets.Preset):
+            raise TypeError(f"params holds {item!r}: allowed Params, a Preset or a preset "
+                            f"name ({', '.join(presets.PRESETS)})")
+        chosen.append(item)
+    names = [p.name for p in chosen]
+    if labels is None and all(names):
+        labels = names
+    return Params.stack([p.params for p in chosen]), labels
+
+
+def simulate(config: Config, params: Any, runs: int = 40, seed: int = 0, *,
              settings: Sequence[int] | np.ndarray | None = None, first_run: int = 0,
              labels: Sequence[str] | None = None, batch: int | None = None,
              devices: int | None = None,
-             progress: Callable[[int], Any] | None = None) -> pd.DataFrame:
+             progress: Callable[[int], Any] | None = None,
+             plan: Plan | None = None) -> pd.DataFrame:
     """Run `runs` episodes of every setting in one compiled, batched call.
 
-    params: one setting or a batch (S,). settings: the global index of each setting (for
+    params: one setting or a batch (S,), or a Preset, a preset name (e.g. "fig3a") or a
+    list of those (labelled by their names unless labels are given). plan: the
+    execution plan, as in `simulate_runs`. settings: the global index of each setting (for
     keys; default 0..S-1), so a setting's runs do not depend on how a sweep is split;
     runs are numbered first_run .. first_run+runs-1. labels: optional name per setting.
     batch, progress: as in `simulate_runs` (calls of a fixed size, default one call or calls
@@ -481,8 +572,7 @@ def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
     run): setting, label, run, seed, every Params field and every metric
     (`metrics.metric_names`).
     """
-    if not isinstance(params, Params):
-        raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
+    params, labels = _as_params(params, labels)
     if not isinstance(runs, (int, np.integer)) or isinstance(runs, bool) or runs < 1:
         raise ValueError(f"runs={runs!r} is out of range: allowed an integer >= 1")
     first_run = check_id("first_run", first_run)
@@ -499,4 +589,4 @@ def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
     return simulate_runs(config, batched, np.repeat(np.arange(s), runs),
                          np.tile(np.arange(first_run, first_run + runs), s), seed,
                          settings=settings, labels=labels, batch=batch, devices=devices,
-                         progress=progress)
+                         progress=progress, plan=plan)

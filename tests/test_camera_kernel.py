@@ -1,12 +1,13 @@
 """The GPU camera kernel (Pallas, run here in its interpreter) computes exactly
 `sensing.camera_masks` for every robot of a batch of arenas, and the simulation uses it
-only under vmap on GPUs."""
+only where its execution plan chooses it (`Plan.camera`)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import mjxswarm as mx
-from mjxswarm import camera_kernel, sensing
+from mjxswarm import camera_kernel, execution, sensing
+from mjxswarm.execution import Plan
 
 
 def _scenes(n, config, seed):
@@ -60,13 +61,22 @@ def test_arena_masks_is_the_kernel_under_vmap_and_xla_alone():
                                                          np.repeat(colour[:1], 8, 0))[k]))
 
 
-def test_kernel_runs_only_for_large_batches(monkeypatch):
+def test_kernel_runs_where_the_plan_says():
     config = mx.Config()
     poses, events, colour = _scenes(8, config, 3)
-    def jaxpr():  # a new function each time: jax caches traces per function
-        fn = jax.vmap(lambda p, e, c: camera_kernel.arena_masks(config, p, e, c))
-        return str(jax.make_jaxpr(fn)(poses, events, colour))
 
-    assert "pallas_call" not in jaxpr()
-    monkeypatch.setattr(camera_kernel, "KERNEL_MIN_BATCH", 8)
-    assert "pallas_call" in jaxpr()
+    def jaxpr(fn):  # a new function each time: jax caches traces per function
+        return str(jax.make_jaxpr(jax.vmap(fn))(poses, events, colour))
+
+    # arena_masks: the kernel under vmap over at least min_batch arenas
+    assert "pallas_call" not in jaxpr(lambda p, e, c: camera_kernel.arena_masks(config, p, e, c, 9))
+    assert "pallas_call" in jaxpr(lambda p, e, c: camera_kernel.arena_masks(config, p, e, c, 8))
+    # the step's camera: the kernel exactly where the execution plan chose it
+    stimuli = lambda p, e, c: sensing.all_stimuli(config, p, e, c)  # noqa: E731
+    assert "pallas_call" not in jaxpr(stimuli)
+    with execution.active(Plan(camera="kernel")):
+        assert "pallas_call" in jaxpr(stimuli)
+        kernel = jax.vmap(stimuli)(poses, events, colour)
+    xla = jax.vmap(stimuli)(poses, events, colour)
+    for k in range(2):
+        np.testing.assert_array_equal(np.asarray(kernel[k]), np.asarray(xla[k]))

@@ -19,7 +19,6 @@ import pytest
 
 import mjxswarm as mx
 from mjxswarm import camera_kernel, presets, sensing
-from mjxswarm.sim import _evaluate
 
 pytestmark = [pytest.mark.gpu,
               pytest.mark.skipif(jax.default_backend() != "gpu", reason="needs a GPU")]
@@ -61,12 +60,12 @@ def test_compiled_kernel_equals_xla_camera_on_gpu(config, seed):
 
 
 def measure_rate(batch: int, steps: int, repeats: int = 3):
-    """Arena-steps per second of `sim._evaluate` (setting fig9a, occluding camera), as
+    """Arena-steps per second of `mx.evaluate_fn` (default plan; setting fig9a, occluding camera), as
     benchmarks/bench_sim.py measures it: compile apart, one warm-up, median of `repeats`."""
     config = mx.Config(horizon_s=steps * 0.064 + 1e-6)
     params = jax.tree_util.tree_map(lambda a: np.repeat(a[None], batch, 0), presets.get("fig9a").params)
     keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
-    compiled = _evaluate.lower(config, params, keys).compile()
+    compiled = mx.evaluate_fn(config, batch=batch).lower(params, keys).compile()
     jax.block_until_ready(compiled(params, keys))
     times = []
     for r in range(repeats):

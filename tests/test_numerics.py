@@ -1,22 +1,56 @@
 """The GPU forms of the step's reductions (elementwise chains) give the same bits as the
-CPU forms (XLA reductions): results must not depend on the backend's code path."""
+CPU forms (XLA reductions): results must not depend on the execution plan. Both forms are
+reached through the plan (`execution.Plan`), run here on the CPU."""
 import jax
 import numpy as np
+import pytest
 
 import mjxswarm as mx
-from mjxswarm import numerics, presets, sensing
+from mjxswarm import execution, numerics, presets, sensing
+from mjxswarm.execution import Plan, plan_for
+
+CPU_FORM = plan_for(mx.Config(), 1, 1, "cpu")
+GPU_FORM = plan_for(mx.Config(), 1024, 1, "gpu")
 
 
-def _both(fn, *args, monkeypatch):
+def _both(fn, *args):
     """fn(*args) with the CPU forms, then with the GPU forms (still run on the CPU)."""
-    cpu = fn(*args)
-    with monkeypatch.context() as m:
-        m.setattr(jax, "default_backend", lambda: "gpu")
+    with execution.active(CPU_FORM):
+        cpu = fn(*args)
+    with execution.active(GPU_FORM):
         gpu = fn(*args)
     return cpu, gpu
 
 
-def test_chains_equal_reductions(monkeypatch):
+def test_default_plans_follow_platform_devices_and_per_device_batch():
+    c = mx.Config()
+    assert CPU_FORM == Plan(reductions="native", materialise=True, camera="xla", unroll=1)
+    assert GPU_FORM == Plan(reductions="chains", materialise=False, camera="xla", unroll=1)
+    big = plan_for(c, 65536, 1, "gpu")
+    assert (big.camera, big.unroll) == ("kernel", 4)
+    # two devices: 32768 arenas each, unrolled, but the kernel has no sharding rule
+    two = plan_for(c, 65536, 2, "gpu")
+    assert (two.camera, two.unroll) == ("xla", 4)
+    # the per-device batch decides, not the host's device count or the global batch
+    assert plan_for(c, 16384, 2, "gpu").unroll == 1
+    assert plan_for(c.replace(camera="interval"), 65536, 1, "gpu").camera == "xla"
+    assert plan_for(c, 65536, 1, "cpu") == CPU_FORM
+    # outside any call: the portable form, whatever the host
+    assert execution.current() == Plan()
+
+
+def test_plans_are_validated_where_they_are_built():
+    with pytest.raises(ValueError, match="Plan.reductions='fast'"):
+        Plan(reductions="fast")
+    with pytest.raises(ValueError, match="Plan.unroll=0"):
+        Plan(unroll=0)
+    with pytest.raises(ValueError, match="Plan.camera"):
+        Plan(camera="pallas")
+    with pytest.raises(ValueError, match="Plan.mjx"):
+        Plan(mjx="newton")
+
+
+def test_chains_equal_reductions():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(7, 5, 6)).astype(np.float32)
     x[0, 0, :] = x[0, 0, 2]                                    # ties: the first index wins
@@ -29,20 +63,20 @@ def test_chains_equal_reductions(monkeypatch):
                         (numerics.argmax_first, x), (numerics.chain_any, mask),
                         (numerics.chain_all, mask), (numerics.first_true, mask),
                         (numerics.int_sum, mask), (numerics.chain_or, ints)]:
-            cpu, gpu = _both(lambda a: fn(a, axis), arg, monkeypatch=monkeypatch)
+            cpu, gpu = _both(lambda a: fn(a, axis), arg)
             np.testing.assert_array_equal(np.asarray(cpu), np.asarray(gpu), err_msg=f"{fn.__name__} {axis}")
-        cpu, gpu = _both(lambda a: numerics.argmin_first(a, axis), x, monkeypatch=monkeypatch)
+        cpu, gpu = _both(lambda a: numerics.argmin_first(a, axis), x)
         for c, g in zip(cpu, gpu):
             np.testing.assert_array_equal(np.asarray(c), np.asarray(g))
     np.testing.assert_array_equal(np.asarray(numerics.first_true(mask, 2)), np.argmax(mask, 2))
     np.testing.assert_array_equal(np.asarray(numerics.argmin_first(x, 2)[1]), np.argmin(x, 2))
     index = rng.integers(-1, 7, (5, 6))
-    cpu, gpu = _both(lambda v, i: numerics.select(v, i, 0), x, index, monkeypatch=monkeypatch)
+    cpu, gpu = _both(lambda v, i: numerics.select(v, i, 0), x, index)
     np.testing.assert_array_equal(np.asarray(cpu), np.asarray(gpu))
     np.testing.assert_array_equal(np.asarray(cpu), np.take_along_axis(x, np.where(index >= 0, index, 0)[None], 0)[0])
 
 
-def test_lists_of_slices_equal_the_array_form(monkeypatch):
+def test_lists_of_slices_equal_the_array_form():
     """The helpers also take the entries as a list (what events.spawn passes, for the
     GPU's layout): same results on both code paths."""
     rng = np.random.default_rng(2)
@@ -50,9 +84,8 @@ def test_lists_of_slices_equal_the_array_form(monkeypatch):
     mask = rng.random((6, 4)) < 0.3
     mask[0] = False                                            # none true: index 0
     index = rng.integers(-1, 5, 6)
-    for backend in ("cpu", "gpu"):
-        with monkeypatch.context() as m:
-            m.setattr(jax, "default_backend", lambda: backend)
+    for plan in (CPU_FORM, GPU_FORM):
+        with execution.active(plan):
             listed = [mask[:, k] for k in range(4)]
             np.testing.assert_array_equal(np.asarray(numerics.first_true(listed)), np.argmax(mask, 1))
             got = numerics.select([x[:, k] for k in range(4)], index)
@@ -62,7 +95,7 @@ def test_lists_of_slices_equal_the_array_form(monkeypatch):
                                           np.asarray(numerics.ordered_sum(x, -1)))
 
 
-def test_camera_masks_gpu_form_equals_cpu_form(monkeypatch):
+def test_camera_masks_gpu_form_equals_cpu_form():
     cfg = mx.Config()
     rng = np.random.default_rng(1)
     n, h = 3000, cfg.arena_size / 2
@@ -77,34 +110,50 @@ def test_camera_masks_gpu_form_equals_cpu_form(monkeypatch):
     def run(*a):  # traced afresh each call, so the backend's form is chosen at trace time
         return jax.vmap(lambda p, r, e, c: sensing.camera_masks(cfg, p, r, e, c))(*a)
 
-    cpu, gpu = _both(run, pose, robots, events, colour, monkeypatch=monkeypatch)
+    cpu, gpu = _both(run, pose, robots, events, colour)
     for c, g in zip(cpu, gpu):
         np.testing.assert_array_equal(np.asarray(c), np.asarray(g))
     assert np.count_nonzero(np.asarray(cpu[0]) | np.asarray(cpu[1])) > n // 2  # colours are seen
 
 
-def test_whole_run_gpu_forms_equal_cpu_forms(monkeypatch):
+def test_whole_run_gpu_forms_equal_cpu_forms():
     config = mx.Config(horizon_s=20.0)
     p = presets.get("fig9a").params
     key = mx.run_key(0, 0, 1)
     run = lambda: jax.jit(lambda k: mx.sim.final_state(config, p, k))(key)  # noqa: E731
-    cpu, gpu = _both(run, monkeypatch=monkeypatch)
+    cpu, gpu = _both(run)
     for name in ("pose", "tasks", "distance", "state_steps", "thresholds", "events_xy"):
         np.testing.assert_array_equal(np.asarray(getattr(cpu, name)), np.asarray(getattr(gpu, name)), err_msg=name)
     assert int(cpu.completed) > 0
 
 
-def test_unrolled_episode_loop_gives_the_same_run(monkeypatch):
-    # GPUs run the episode's scan 4 steps per iteration for large batches
-    # (sim._scan_unroll); the run must not change (here 313 steps: not a multiple of 4)
+def test_unrolled_episode_loop_gives_the_same_run():
+    # GPUs run the episode's scan 4 steps per iteration for large batches (Plan.unroll);
+    # the run must not change (here 313 steps: not a multiple of 4)
     config = mx.Config(horizon_s=20.0)
     p = presets.get("fig5b").params
     key = mx.run_key(0, 0, 2)
     one = jax.jit(lambda k: mx.sim.final_state(config, p, k))(key)
-    four = jax.jit(lambda k: mx.sim.final_state(config, p, k, unroll=4))(key)
-    assert mx.sim._scan_unroll(65536) == 1                    # CPU: no unrolling
-    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
-    assert mx.sim._scan_unroll(65536) == 4 and mx.sim._scan_unroll(1024) == 1
+    with execution.active(CPU_FORM.replace(unroll=4)):
+        four = jax.jit(lambda k: mx.sim.final_state(config, p, k))(key)
     for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(four)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert int(one.t) == config.n_steps and int(one.completed) > 0
+
+
+def test_a_users_plan_reaches_simulate():
+    """simulate(plan=...) runs the GPU forms on the CPU: the same runs (every count, the
+    same events processed by the same robots); distances agree to float32 rounding (XLA's
+    CPU compiler fuses the two forms' programs differently, contracting different
+    multiply-adds: the last bit of a sum of 3 robots' paths may differ)."""
+    config = mx.Config(n_robots=3, n_events=4, horizon_s=4.0)
+    params = mx.Params.stack([presets.get("fig5a").params, presets.get("fig9b").params])
+    auto = mx.simulate(config, params, runs=2, seed=3)
+    before = mx.sim._evaluate_planned._cache_size()
+    forced = mx.simulate(config, params, runs=2, seed=3, plan=GPU_FORM)
+    assert mx.sim._evaluate_planned._cache_size() == before + 1   # its own program
+    for col in auto.columns:
+        if auto[col].dtype.kind == "f":
+            np.testing.assert_allclose(forced[col], auto[col], rtol=1e-6, err_msg=col)
+        else:
+            assert (forced[col] == auto[col]).all(), col

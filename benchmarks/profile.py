@@ -1,0 +1,130 @@
+"""Profiling the batched simulator, three ways (one script, one subcommand each):
+
+    python benchmarks/profile.py hlo BATCH PATH       compiled HLO of `evaluate_fn` (for
+                                                      counting kernels per step)
+    python benchmarks/profile.py trace BATCH DIR      jax.profiler trace of one call and
+                                                      the kernels taking the most GPU
+                                                      time per simulated step
+    python benchmarks/profile.py stages [BATCH]       wall time of each stage of one
+                                                      control step, vmapped over a batch
+
+All use setting fig9a (public: every stage does work) and the default execution plan for
+the batch (`mjxswarm.plan_for`); --steps sets the episode length of hlo and trace.
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import gzip
+import json
+import statistics
+import time
+from collections import defaultdict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import mjxswarm as mx
+from mjxswarm import comms, events, presets, sensing
+
+
+def _batch(b: int):
+    params = jax.tree_util.tree_map(lambda a: np.repeat(a[None], b, 0), presets.get("fig9a").params)
+    keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(b, dtype=jnp.uint32))
+    return params, keys
+
+
+def hlo(batch: int, path: str, steps: int) -> None:
+    cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    params, keys = _batch(batch)
+    text = mx.evaluate_fn(cfg, batch=batch).lower(params, keys).compile().as_text()
+    with open(path, "w") as f:
+        f.write(text)
+    print(f"wrote {path} ({len(text):,} characters)")
+
+
+def trace(batch: int, out: str, steps: int) -> None:
+    cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    params, keys = _batch(batch)
+    fn = mx.evaluate_fn(cfg, batch=batch)
+    jax.block_until_ready(fn(params, keys))
+    with jax.profiler.trace(out):
+        jax.block_until_ready(fn(params, keys))
+    files = glob.glob(f"{out}/**/*.trace.json.gz", recursive=True)
+    events_ = json.load(gzip.open(files[0]))["traceEvents"]
+    pid_names = {e["pid"]: e["args"]["name"] for e in events_
+                 if e.get("ph") == "M" and e.get("name") == "process_name"}
+    total, count = defaultdict(float), defaultdict(int)
+    for e in events_:
+        if e.get("ph") == "X" and "gpu" in pid_names.get(e.get("pid"), "").lower():
+            total[e["name"]] += e["dur"]
+            count[e["name"]] += 1
+    all_us = sum(total.values())
+    n = cfg.n_steps
+    print(f"GPU kernel time {all_us / 1e3:.2f} ms for {n} steps ({all_us / n:.1f} us/step), "
+          f"{sum(count.values()) / n:.0f} kernels/step")
+    for name, us in sorted(total.items(), key=lambda kv: -kv[1])[:25]:
+        print(f"{us / n:8.1f} us/step {count[name] / n:5.1f}x  {name[:90]}")
+
+
+def stages(batch: int, reps: int = 20) -> None:
+    c = mx.Config()
+    p = presets.get("fig9a").params
+    _, keys = _batch(batch)
+    plan = mx.plan_for(c, batch)
+    st = jax.jit(jax.vmap(lambda k: mx.reset(c, p, k)))(keys)
+
+    def time_it(name, f, *args):
+        def planned(*a):
+            with mx.execution.active(plan):
+                return f(*a)
+        g = jax.jit(jax.vmap(planned))
+        jax.block_until_ready(g(*args))
+        ts = []
+        for _ in range(reps):
+            t = time.perf_counter()
+            jax.block_until_ready(g(*args))
+            ts.append(time.perf_counter() - t)
+        print(f"{name:12s} {statistics.median(ts) * 1e3:8.3f} ms per batch of {batch}", flush=True)
+
+    time_it("full step", lambda s: mx.step(c, p, s)[0], st)
+    time_it("sense", lambda s: mx.sim.sense(c, p, s), st)
+    # the camera alone: per-colour masks of every robot, then their stimuli
+    time_it("camera", lambda s: sensing.arena_camera_masks(c, s.pose, s.events_xy, s.events_colour), st)
+    masks = jax.jit(jax.vmap(lambda s: sensing.arena_camera_masks(c, s.pose, s.events_xy, s.events_colour)))(st)
+    time_it("stimuli", lambda m: sensing.mask_stimuli(m, c.camera_width), masks)
+    time_it("ir", lambda s: sensing.ir_readings(c, s.pose), st)
+    time_it("comms", lambda s: comms.hear(c, p, s), st)
+    seen = jax.jit(jax.vmap(lambda s: mx.sim.sense(c, p, s)))(st)
+    time_it("decide", lambda s, q, k: mx.controller.decide(c, p, s, q.stimulus, q.modulated, k),
+            st, seen, keys)
+    time_it("physics", lambda s: mx.sim.move(c, s, jnp.ones((c.n_robots, 2)) * 300), st)
+    time_it("events", lambda s: events.process(c, p, s.key, s.pose[:, :2], s.events_xy,
+                                               s.events_colour, s.events_work), st)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="what", required=True)
+    a_hlo = sub.add_parser("hlo", help="write the compiled HLO")
+    a_hlo.add_argument("batch", type=int)
+    a_hlo.add_argument("path")
+    a_hlo.add_argument("--steps", type=int, default=31)
+    a_trace = sub.add_parser("trace", help="GPU kernel time per step (jax.profiler)")
+    a_trace.add_argument("batch", type=int)
+    a_trace.add_argument("dir")
+    a_trace.add_argument("--steps", type=int, default=50)
+    a_st = sub.add_parser("stages", help="wall time of each stage of one step")
+    a_st.add_argument("batch", type=int, nargs="?", default=1024)
+    a = ap.parse_args()
+    if a.what == "hlo":
+        hlo(a.batch, a.path, a.steps)
+    elif a.what == "trace":
+        trace(a.batch, a.dir, a.steps)
+    else:
+        stages(a.batch)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Execution plan: how the simulator's traced code computes, chosen once per call outside
+the trace, from the devices and the per-device batch, and overridable by the user.
+
+The choices change speed only, not results: the exact reductions (integers, min, max,
+arg-min, logic) give the same bits in both forms, and float sums are order-fixed chains
+in both (tests/test_numerics.py runs the step under each plan on the CPU and compares;
+tests/test_gpu.py the camera kernel on a GPU). One caveat measured on the CPU: XLA's
+compiler fuses the two forms' programs differently and may contract different
+multiply-adds, so a float32 path length can differ in its last bit between plans; each
+platform's default plan is fixed, so a platform's results do not change.
+
+    reductions  "native": reductions over small axes as XLA reduce ops (fast on CPUs);
+                "chains": as static chains of elementwise ops (numerics.py: on GPUs a
+                reduction is a kernel of its own, and a slow one over a few elements).
+    materialise compute the camera's per-object keys once through a scatter (CPUs: XLA's
+                CPU compiler would otherwise recompute them in each consumer).
+    camera      "xla": the occluding camera as XLA ops; "kernel": one Pallas kernel for
+                the camera of every arena of the batch (camera_kernel.py; GPUs, one
+                device: the kernel has no sharding rule).
+    unroll      control steps per iteration of the episode's loop (4 for large batches on
+                GPUs: the loop's fixed cost spread over more steps; more compile time).
+    mjx         the MJX backend's solver settings (a `physics.mjx.Tuning`; None: its
+                defaults, `physics.mjx.TUNING`).
+
+`plan_for(config, batch, devices)` gives the plan the simulator uses by default; pass
+your own `Plan` (e.g. `plan_for(...).replace(unroll=1)`) to `simulate`, `evaluate`,
+`evaluate_fn` or `rollouts` to override it. Traced code reads the plan of the call it
+belongs to through `current()`; outside any call (a stage function called directly)
+that is `Plan()`, the portable form: XLA reductions and camera, no unrolling.
+"""
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import dataclasses
+import math
+from typing import Any, Iterator
+
+REDUCTIONS = ("native", "chains")
+CAMERAS = ("xla", "kernel")
+
+# Smallest per-device batch of arenas for the Pallas camera kernel and the unrolled loop
+# on GPUs. Measured on an H100 (whole simulator, docs/performance.md): kernel 1.58e7,
+# 5.09e7, 1.36e8, 2.17e8 arena-steps/s at 1024, 4096, 16384, 65536 arenas; XLA form
+# 2.11e7, 6.89e7, -, 1.47e8 (small batches fill too few of the GPU's 132 multiprocessors
+# with blocks of 128 arenas). Unrolling 4 steps: 1.47e8 vs 1.39e8 at 65536; at 1024 about
+# 2.1e7 either way, for 2-3x the compile time; on CPUs it gains nothing.
+KERNEL_MIN_BATCH = 16384
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """How the traced step computes (see the module docstring); hashable, static."""
+
+    reductions: str = "native"
+    materialise: bool = False
+    camera: str = "xla"
+    unroll: int = 1
+    mjx: Any = None
+
+    def __post_init__(self) -> None:
+        if self.reductions not in REDUCTIONS:
+            raise ValueError(f"Plan.reductions={self.reductions!r} is not allowed: one of "
+                             f"{REDUCTIONS}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"Plan.camera={self.camera!r} is not allowed: one of {CAMERAS}")
+        if not isinstance(self.materialise, bool):
+            raise ValueError(f"Plan.materialise={self.materialise!r} is not allowed: True or "
+                             "False")
+        if not isinstance(self.unroll, int) or isinstance(self.unroll, bool) or self.unroll < 1:
+            raise ValueError(f"Plan.unroll={self.unroll!r} is out of range: an integer >= 1")
+        if self.mjx is not None:
+            from .physics.mjx import Tuning
+            if not isinstance(self.mjx, Tuning):
+                raise ValueError(f"Plan.mjx={self.mjx!r} is not allowed: None or a "
+                                 "mjxswarm.physics.mjx.Tuning")
+
+    def replace(self, **changes: Any) -> "Plan":
+        return dataclasses.replace(self, **changes)
+
+
+def plan_for(config, batch: int, devices: int = 1, platform: str | None = None) -> Plan:
+    """The default plan for `batch` arenas of `config` split over `devices` devices of
+    `platform` ("cpu", "gpu", ...; default: this process's first local device's)."""
+    if platform is None:
+        import jax
+        platform = jax.local_devices()[0].platform
+    for name, v in (("batch", batch), ("devices", devices)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name}={v!r} is out of range: an integer >= 1")
+    per_device = math.ceil(batch / devices)
+    gpu, large = platform == "gpu", per_device >= KERNEL_MIN_BATCH
+    return Plan(
+        reductions="native" if platform == "cpu" else "chains",
+        materialise=platform == "cpu",
+        camera="kernel" if gpu and devices == 1 and large and config.camera == "occlusion"
+        else "xla",
+        unroll=4 if gpu and large else 1,
+    )
+
+
+_PORTABLE = Plan()
+# a context variable, so that threads tracing at once each see their own call's plan
+_ACTIVE: contextvars.ContextVar[Plan] = contextvars.ContextVar("mjxswarm_plan", default=_PORTABLE)
+
+
+@contextlib.contextmanager
+def active(plan: Plan) -> Iterator[Plan]:
+    """Trace the code inside with `plan` (the simulator's jitted entry points do this,
+    with the plan a static argument, so each plan has its own compiled program)."""
+    if not isinstance(plan, Plan):
+        raise TypeError(f"plan must be mjxswarm.Plan, got {type(plan).__name__}")
+    token = _ACTIVE.set(plan)
+    try:
+        yield plan
+    finally:
+        _ACTIVE.reset(token)
+
+
+def current() -> Plan:
+    """The plan of the call being traced; `Plan()` outside any."""
+    return _ACTIVE.get()
