@@ -14,7 +14,8 @@ from . import presets
 from .config import Config
 from ._progress import bar
 from .sim import compile_evaluate, simulate
-from .sweep import auto_chunk_size, memory_budget, per_arena_bytes
+from .budget import memory_budget, per_arena_bytes
+from .sweep.plan import auto_chunk_size
 
 
 def main(argv=None) -> int:

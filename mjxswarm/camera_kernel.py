@@ -1,6 +1,6 @@
 """The occluding camera of every robot of a batch of arenas as one GPU kernel (Pallas).
 
-Same computation as `sensing.camera_masks` (span masks and pairwise occlusion, see there),
+Same computation as `camera.camera_masks` (span masks and pairwise occlusion, see there),
 written per arena with each quantity a vector over a block of arenas, so that the whole
 camera runs in registers: XLA splits it into five kernels that pass (arenas, objects,
 events, robots) arrays through memory (about 200 us per step at batch 65536 on an H100,
@@ -10,7 +10,7 @@ chose the kernel (`execution.Plan.camera`, one GPU and large batches): unbatched
 65536, benchmarks/check_camera_kernel.py; tests/test_gpu.py asserts it on random scenes,
 run on a GPU machine with `pytest -m gpu`). On other
 platforms the kernel runs in Pallas' interpreter, for tests only (tests/test_camera_kernel.py
-checks it against `sensing.camera_masks` bit for bit).
+checks it against `camera.camera_masks` bit for bit).
 
 Layout: arenas are the minor axis (each row of an input is one scalar per arena), padded
 to power-of-2 sizes, as Triton requires of every tensor.
@@ -25,7 +25,8 @@ import numpy as np
 from jax.custom_batching import custom_vmap
 from jax.experimental import pallas as pl
 
-from . import execution, sensing
+from . import camera, execution
+from .bitmask import low_bits
 from .config import Config
 
 # Arenas per program: one per thread of 4 warps.
@@ -40,9 +41,9 @@ def _pow2(n: int) -> int:
 
 
 def _below(n):
-    """(lo, hi) uint32 words with bits 0 .. n-1 set; n int32 in [0, 63] (`sensing._below`
+    """(lo, hi) uint32 words with bits 0 .. n-1 set; n int32 in [0, 63] (`bitmask.below`
     as two arrays: Triton cannot slice a value)."""
-    return sensing._low_bits(jnp.clip(n, 0, 32)), sensing._low_bits(jnp.clip(n - 32, 0, 32))
+    return low_bits(jnp.clip(n, 0, 32)), low_bits(jnp.clip(n - 32, 0, 32))
 
 
 def _kernel(config: Config, rob_ref, ev_ref, col_ref, out_ref):
@@ -66,12 +67,12 @@ def _kernel(config: Config, rob_ref, ev_ref, col_ref, out_ref):
         c, s = rob_ref[2 * r_n + i, :], rob_ref[3 * r_n + i, :]
         keys, covers = [], []
         for x, y, radius, top, label, is_event in objects:
-            circles = sensing._circles_seen_from(config, x_i, y_i, c, s, x, y, radius)
+            circles = camera.circles_seen_from(config, x_i, y_i, c, s, x, y, radius)
             # as in camera_masks: an event the camera is inside, the observer's own body
             excluded = circles[5] if is_event else (x - x_i) ** 2 + (y - y_i) ** 2 < rr**2
-            seen, key = sensing._object_keys(config, circles, top, label, excluded)
+            seen, key = camera.object_keys(config, circles, top, label, excluded)
             keys.append(key)
-            first, last = sensing._span_pixels(config, circles, radius)
+            first, last = camera.span_pixels(config, circles, radius)
             (up_lo, up_hi), (bf_lo, bf_hi) = _below(last + 1), _below(first)
             covers.append((jnp.where(seen, up_lo & ~bf_lo, zero), jnp.where(seen, up_hi & ~bf_hi, zero)))
         words = [[jnp.zeros(c.shape, jnp.uint32)] * 2 for _ in range(c_n)]
@@ -98,7 +99,7 @@ def _kernel(config: Config, rob_ref, ev_ref, col_ref, out_ref):
 
 
 def batched_masks(config: Config, poses, events_xy, events_colour):
-    """`sensing.camera_masks` of every robot of B arenas in one kernel.
+    """`camera.camera_masks` of every robot of B arenas in one kernel.
 
     poses (B, R, 3), events_xy (B, M, 2), events_colour (B, M). Returns (lo, hi), each
     (B, R, C) uint32."""
@@ -138,7 +139,7 @@ def arena_masks(config: Config, poses, events_xy, events_colour,
     `batched_masks` (the simulator passes 1 where its plan chose the kernel)."""
 
     def xla(poses, events_xy, events_colour):
-        return sensing.arena_camera_masks(config, poses, events_xy, events_colour)
+        return camera.arena_camera_masks(config, poses, events_xy, events_colour)
 
     masks = custom_vmap(xla)
 

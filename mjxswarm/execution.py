@@ -19,8 +19,8 @@ platform's default plan is fixed, so a platform's results do not change.
                 device: the kernel has no sharding rule).
     unroll      control steps per iteration of the episode's loop (4 for large batches on
                 GPUs: the loop's fixed cost spread over more steps; more compile time).
-    mjx         the MJX backend's solver settings (a `physics.mjx.Tuning`; None: its
-                defaults, `physics.mjx.TUNING`).
+    mjx         the MJX backend's solver settings (a `Tuning`, also reachable as
+                `physics.mjx.Tuning`; None: its defaults, `physics.mjx.TUNING`).
 
 `plan_for(config, batch, devices)` gives the plan the simulator uses by default; pass
 your own `Plan` (e.g. `plan_for(...).replace(unroll=1)`) to `simulate`, `evaluate`,
@@ -49,6 +49,49 @@ KERNEL_MIN_BATCH = 16384
 
 
 @dataclasses.dataclass(frozen=True)
+class Tuning:
+    """Solver and model choices of the MJX backend (defaults measured in docs/mjx.md).
+
+    iterations, ls_iterations: Newton solver and line-search iteration caps.
+    warmstart: start each substep's solver from the previous substep's accelerations.
+    collision: "sphere" (sphere proxies at mid-height, exact for upright bodies) or
+        "cylinder" (cylinder geoms, MJX's SDF cylinder-cylinder; slower, for comparison).
+    solref, solimp: contact softness (MuJoCo units: time constant s, damping ratio;
+        impedance dmin, dmax, width m).
+    unroll: unroll factor of the substep scan (compile time vs run time).
+    events: include the event mocap bodies in the physics model (they never collide;
+        False drops them from physics, the renderer always has them).
+    integrator: "Euler" (semi-implicit; the servo gain is dead-beat for it) or
+        "implicitfast" (for comparison: its implicit servo only halves the velocity
+        error per substep at this gain).
+    eulerdamp: Euler's implicit joint damping (there is no joint damping: off).
+    """
+
+    iterations: int = 1
+    ls_iterations: int = 1
+    warmstart: bool = True
+    collision: str = "sphere"
+    solref: tuple = (0.016, 1.0)
+    solimp: tuple = (0.95, 0.99, 0.001)
+    unroll: int = 1
+    events: bool = False
+    integrator: str = "Euler"
+    eulerdamp: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("iterations", "ls_iterations", "unroll"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}={v!r} is out of range: allowed an integer >= 1")
+        if self.integrator not in ("Euler", "implicitfast"):
+            raise ValueError(f"integrator={self.integrator!r} is out of range: allowed "
+                             "'Euler' or 'implicitfast'")
+        if self.collision not in ("sphere", "cylinder"):
+            raise ValueError(f"collision={self.collision!r} is out of range: allowed "
+                             "'sphere' or 'cylinder'")
+
+
+@dataclasses.dataclass(frozen=True)
 class Plan:
     """How the traced step computes (see the module docstring); hashable, static."""
 
@@ -69,11 +112,9 @@ class Plan:
                              "False")
         if not isinstance(self.unroll, int) or isinstance(self.unroll, bool) or self.unroll < 1:
             raise ValueError(f"Plan.unroll={self.unroll!r} is out of range: an integer >= 1")
-        if self.mjx is not None:
-            from .physics.mjx import Tuning
-            if not isinstance(self.mjx, Tuning):
-                raise ValueError(f"Plan.mjx={self.mjx!r} is not allowed: None or a "
-                                 "mjxswarm.physics.mjx.Tuning")
+        if self.mjx is not None and not isinstance(self.mjx, Tuning):
+            raise ValueError(f"Plan.mjx={self.mjx!r} is not allowed: None or a "
+                             "mjxswarm.execution.Tuning (physics.mjx.Tuning)")
 
     def replace(self, **changes: Any) -> "Plan":
         return dataclasses.replace(self, **changes)

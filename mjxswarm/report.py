@@ -85,7 +85,7 @@ def _claims(res: Any) -> list[str]:
     if res.kind != "sweep" or not text:
         return []
     try:
-        from . import sweep
+        from .sweep import schema as sweep
         return list(sweep.loads(text).claims)
     except Exception:   # a file this version cannot read: the report goes on without
         return []
@@ -133,7 +133,7 @@ def render_html(folder: str | Path, gif: Path | None = None) -> str:
     desc = ""
     if res.kind == "sweep" and inp.get("text"):
         try:
-            from . import sweep
+            from .sweep import schema as sweep
             desc = sweep.loads(inp["text"]).description
         except Exception:
             desc = ""

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from . import comms, controller, events, execution, metrics, presets, sensing
+from .budget import memory_budget, per_arena_bytes
 from .config import PARAM_NAMES, Config, Params
 from .execution import Plan, plan_for
 from .physics import backend
@@ -514,9 +515,8 @@ def _chained_rows(config, params, setting, run, ids, seed, plan=None) -> dict:
 
 def _calls_fit(config: Config, n_dev: int) -> int:
     """Most runs per call within the device memory budget (the sweep's, see
-    `sweep.memory_budget`), a multiple of n_dev; ValueError when not even one arena per
+    `budget.memory_budget`), a multiple of n_dev; ValueError when not even one arena per
     device fits. Results do not depend on how runs are split into calls."""
-    from .sweep import memory_budget, per_arena_bytes
     per_arena = per_arena_bytes(config)
     budget = memory_budget(jax.local_devices()[0].platform)
     if per_arena > budget:

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mjxswarm import Params, io as mio, presets, spec, sweep, tables
+from mjxswarm import Params, files, io as mio, presets, spec, sweep, tables
 from mjxswarm.spec import SpecError
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
@@ -324,7 +324,7 @@ def test_default_file_found_from_any_directory(tmp_path, monkeypatch):
 
 def test_missing_default_file_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sweep, "sweeps_dir", lambda: None)
+    monkeypatch.setattr(files, "sweeps_dir", lambda: None)
     with pytest.raises(SpecError, match="pass a sweep file"):
         sweep.default_sweep_file()
 

@@ -24,7 +24,6 @@ control step and restarts from zero at the next.
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import string
@@ -37,6 +36,7 @@ import jax.numpy as jnp
 
 from .. import _gl
 from ..config import Config
+from ..execution import Tuning
 from .kinematics import twist
 
 ROBOT_MASS = 0.15       # kg, e-puck (issue 4: "about 0.15 kg")
@@ -44,49 +44,7 @@ WALL_HEIGHT = 0.08      # m: taller than the highest point row 18 reaches (~0.06
 PARK = 10.0             # m: where unused event bodies wait, far outside the arena
 
 
-@dataclasses.dataclass(frozen=True)
-class Tuning:
-    """Solver and model choices of the MJX backend (defaults measured in docs/mjx.md).
-
-    iterations, ls_iterations: Newton solver and line-search iteration caps.
-    warmstart: start each substep's solver from the previous substep's accelerations.
-    collision: "sphere" (sphere proxies at mid-height, exact for upright bodies) or
-        "cylinder" (cylinder geoms, MJX's SDF cylinder-cylinder; slower, for comparison).
-    solref, solimp: contact softness (MuJoCo units: time constant s, damping ratio;
-        impedance dmin, dmax, width m).
-    unroll: unroll factor of the substep scan (compile time vs run time).
-    events: include the event mocap bodies in the physics model (they never collide;
-        False drops them from physics, the renderer always has them).
-    integrator: "Euler" (semi-implicit; the servo gain is dead-beat for it) or
-        "implicitfast" (for comparison: its implicit servo only halves the velocity
-        error per substep at this gain).
-    eulerdamp: Euler's implicit joint damping (there is no joint damping: off).
-    """
-
-    iterations: int = 1
-    ls_iterations: int = 1
-    warmstart: bool = True
-    collision: str = "sphere"
-    solref: tuple = (0.016, 1.0)
-    solimp: tuple = (0.95, 0.99, 0.001)
-    unroll: int = 1
-    events: bool = False
-    integrator: str = "Euler"
-    eulerdamp: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("iterations", "ls_iterations", "unroll"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}={v!r} is out of range: allowed an integer >= 1")
-        if self.integrator not in ("Euler", "implicitfast"):
-            raise ValueError(f"integrator={self.integrator!r} is out of range: allowed "
-                             "'Euler' or 'implicitfast'")
-        if self.collision not in ("sphere", "cylinder"):
-            raise ValueError(f"collision={self.collision!r} is out of range: allowed "
-                             "'sphere' or 'cylinder'")
-
-
+# the solver settings live with the other execution choices (execution.py)
 TUNING = Tuning()
 
 

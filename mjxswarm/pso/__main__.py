@@ -16,7 +16,7 @@ def resolve_file(name: str) -> Path:
     path = Path(name)
     if path.is_file():
         return path
-    from ..sweep import sweeps_dir
+    from ..files import sweeps_dir
     folder = sweeps_dir()
     if folder is not None:
         for candidate in (folder / path.name, folder / (path.name + ".toml")):
