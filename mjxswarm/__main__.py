@@ -12,6 +12,7 @@ import jax
 
 from . import presets
 from .config import Config
+from .metrics import PAPER_METRICS
 from ._progress import bar
 from .sim import compile_evaluate, simulate
 from .budget import memory_budget, per_arena_bytes
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
         df = simulate(config, batch, runs=args.runs, seed=args.seed, labels=list(names),
                       batch=size, progress=advance)
     elapsed = time.perf_counter() - t0
-    summary = df.groupby("label", sort=False)[["tasks_per_min", "one_minus_d_per_n"]].agg(["mean", "std"])
+    summary = df.groupby("label", sort=False)[list(PAPER_METRICS)].agg(["mean", "std"])
     print(f"\n{'setting':8s} {'N/T (tasks/min)':>18s} {'1 - d/N':>18s}  caption")
     for name in names:
         row = summary.loc[name]

@@ -21,12 +21,13 @@ import pandas as pd
 
 from . import presets
 from .config import Config, Params
+from .metrics import PAPER_METRICS
 from .sim import simulate
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-METRICS = ("tasks_per_min", "one_minus_d_per_n")
+METRICS = PAPER_METRICS
 
 
 def agreement(config: Config, names: Sequence[str] = ("fig3a", "fig5b", "fig9a"), runs: int = 40,

@@ -11,6 +11,9 @@ from .state import SimState
 METRICS = ("tasks", "tasks_per_min", "distance_m", "distance_per_task", "one_minus_d_per_n",
            "frac_s1", "frac_s2", "frac_s3", "specialisation", "workload_gini")
 COLOURS = ("red", "green", "blue")
+# The paper's two metrics (both maximised): what tables, figures and comparisons show by
+# default. One list, used everywhere.
+PAPER_METRICS = ("tasks_per_min", "one_minus_d_per_n")
 
 
 def metric_names(config: Config) -> tuple[str, ...]:

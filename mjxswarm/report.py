@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from . import io as mio
+from .metrics import PAPER_METRICS
 
 __all__ = ["write", "render_html", "episode", "main"]
 
@@ -128,7 +129,7 @@ def render_html(folder: str | Path, gif: Path | None = None) -> str:
     res = results.load(folder)
     man = res.manifest
     inp = man.get("input") or {}
-    metrics = [m for m in ("tasks_per_min", "one_minus_d_per_n", "score") if m in res.metrics]
+    metrics = [m for m in (*PAPER_METRICS, "score") if m in res.metrics]
     title = inp.get("name") or folder.name
     desc = ""
     if res.kind == "sweep" and inp.get("text"):

@@ -23,6 +23,7 @@ from typing import Any
 import pandas as pd
 
 from . import io as mio
+from .metrics import PAPER_METRICS
 from .config import Config
 
 __all__ = ["Results", "load", "table_metadata", "config_changes", "SCHEMA_VERSION"]
@@ -103,7 +104,7 @@ def load(path: str | os.PathLike) -> Results:
         runs_path = d / "final.parquet"
         meta = mio.read_parquet_metadata(runs_path)
         runs = pd.read_parquet(runs_path)
-        metrics = [m for m in ("tasks_per_min", "one_minus_d_per_n", "score") if m in runs]
+        metrics = [m for m in (*PAPER_METRICS, "score") if m in runs]
         summary = tables.summarise(runs, "label", metrics)
         best = json.loads((d / "best.json").read_text()) if (d / "best.json").is_file() else None
         history = (pd.read_parquet(d / "history.parquet")
