@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 BACKENDS = ("planar", "mjx")
@@ -31,6 +32,9 @@ IR_LUT_VALUE = (4095.0, 2133.0, 1466.0, 601.0, 384.0, 235.0, 158.0, 120.0, 104.0
 IR_WORLD_DISTANCE = (0.0, 0.05)
 IR_WORLD_VALUE = (3800.0, 300.0)
 IR_TABLES = ("design", "world")
+# Config fields holding a user's function (extension points, docs/extending.md): not
+# settable from a sweep file, and recorded by name only in output metadata.
+FUNCTION_FIELDS = ("response", "modulation")
 # e-puck IR headings from the front, counter-clockwise positive (rad): ps0..ps7.
 IR_HEADINGS = (-0.30, -0.80, -1.57, -2.64, 2.64, 1.57, 0.80, 0.30)
 # Braitenberg weights of the reference controller: right wheel W[0:8], left W[8:16].
@@ -119,6 +123,16 @@ class Config:
     adapt_on: str = "credit"         # thresholds move on an event's credit or on FSM transitions ("fsm", code)
     ir_table: str = "design"         # IR look-up table: DESIGN.md's Webots e-puck table, or the world file's ("world")
     ir_bias: float = 67.0            # subtracted from IR readings in avoidance: free space (67) gives no turn; code: 300
+    # Extension points (docs/extending.md): a strategy of one's own without editing mjxswarm.
+    # response(stimulus (R, C) px, threshold (R, C) px, params) -> probability (R, C) in [0, 1]
+    #   of taking each colour, replacing policy.response_probability; stimulus is the
+    #   modulated one (after eq. (1)). None: the paper's s^n / (theta^n + s^n).
+    # modulation(stimulus (R, C) px, reception (R, C) in [0, 1], params) -> (R, C) px,
+    #   replacing eq. (1) (comms.modulate). None: eq. (1).
+    # Both are traced inside the step (jnp operations on arrays, params one setting's Params);
+    # a Config holding them compiles its own program (functions compare by identity).
+    response: Any = None
+    modulation: Any = None
 
     def __post_init__(self) -> None:
         for name in ("n_robots", "n_events", "n_colours", "camera_width", "camera_height",
@@ -167,6 +181,9 @@ class Config:
         _check(isinstance(self.work_per_robot, bool), "work_per_robot", self.work_per_robot,
                "True or False")
         _check(self.emission in EMISSIONS, "emission", self.emission, f"one of {EMISSIONS}")
+        for name in ("response", "modulation"):
+            _check(getattr(self, name) is None or callable(getattr(self, name)), name,
+                   getattr(self, name), "None or a function (docs/extending.md)")
         for name in ("spec_floor", "zero_threshold_responds", "chain_runs", "spawn_clear"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "True or False")
         _check(isinstance(self.spawn_margin, (int, float)) and not isinstance(self.spawn_margin, bool)
@@ -285,7 +302,11 @@ def _number_array(name: str, raw: Any, doc: str) -> np.ndarray:
 
 class Params:
     """Tunable numbers as float32 arrays. All fields share one shape: () for one
-    setting, (S,) for a batch of S settings. Units in `PARAM_DOCS`."""
+    setting, (S,) for a batch of S settings. Units in `PARAM_DOCS`.
+
+    Buildable inside `jit`, `vmap` or `grad` (e.g. `Params(theta=x)` of a traced x, or
+    `.replace`): traced values are taken as float32 arrays without validation (their
+    values are unknown when tracing); concrete values are validated as always."""
 
     __slots__ = PARAM_NAMES
 
@@ -296,6 +317,12 @@ class Params:
         arrays = {}
         for name, default, lo, hi, allow_inf, doc in _PARAM_SPEC:
             raw = values.get(name, default)
+            if isinstance(raw, jax.core.Tracer):   # inside a transformation: no values yet
+                if raw.ndim > 1:
+                    raise ValueError(f"{name} has shape {raw.shape}: allowed a scalar or a 1-D "
+                                     "batch")
+                arrays[name] = raw.astype(jnp.float32)
+                continue
             given = _number_array(name, raw, doc)
             if isinstance(given, Exception):
                 raise given
@@ -331,7 +358,10 @@ class Params:
                 + ", ".join(f"{n} has {b}" for n, b in batched.items())
                 + "; allowed: scalars and 1-D arrays of one common length") from None
         for name, a in arrays.items():
-            object.__setattr__(self, name, np.broadcast_to(a, shape).copy())
+            if isinstance(a, jax.core.Tracer):
+                object.__setattr__(self, name, jnp.broadcast_to(a, shape))
+            else:
+                object.__setattr__(self, name, np.broadcast_to(a, shape).copy())
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Params is immutable: use .replace(...)")
@@ -358,7 +388,7 @@ class Params:
         return self.shape[0] if self.shape else None
 
     def replace(self, **changes: Any) -> "Params":
-        return Params(**{**self.to_dict(), **changes})
+        return Params(**{**{n: getattr(self, n) for n in PARAM_NAMES}, **changes})
 
     def to_dict(self) -> dict[str, np.ndarray]:
         return {n: np.asarray(getattr(self, n)) for n in PARAM_NAMES}

@@ -80,8 +80,12 @@ def decide(config: Config, params, state: SimState, stimulus: jax.Array,
     the lost threshold and arrives when its camera stimulus exceeds the perform threshold.
     """
     in_s1, in_s2 = state.fsm == S1, state.fsm == S2
-    probability = policy.response_probability(modulated, state.thresholds, params.steepness,
-                                              config.zero_threshold_responds)
+    if config.response is None:
+        probability = policy.response_probability(modulated, state.thresholds,
+                                                  params.steepness,
+                                                  config.zero_threshold_responds)
+    else:   # a user's rule (Config.response)
+        probability = config.response(modulated, state.thresholds, params)
     pick = policy.choose(config, key, probability, modulated)
     start = in_s1 & (pick >= 0)
     start = start & (state.searched.astype(jnp.float32) >= params.search_delay)

@@ -24,7 +24,7 @@ import pandas as pd
 
 from . import io as mio
 from .metrics import PAPER_METRICS
-from .config import Config
+from .config import FUNCTION_FIELDS, Config
 
 __all__ = ["Results", "load", "table_metadata", "config_changes", "SCHEMA_VERSION"]
 
@@ -76,7 +76,8 @@ def _config_from(meta: dict, manifest: dict, where: Path) -> Config:
         cfg = inp.get("config") or manifest.get("config")
     if cfg is None:
         raise ValueError(f"{where}: no Config in the Parquet metadata or the manifest")
-    known = {f.name for f in dataclasses.fields(Config)}
+    # a user's function (Config.response, .modulation) is stored by name only: not rebuilt
+    known = {f.name for f in dataclasses.fields(Config)} - set(FUNCTION_FIELDS)
     return Config(**{k: v for k, v in cfg.items() if k in known})
 
 

@@ -93,7 +93,10 @@ def sense(config: Config, params: Params, state: SimState) -> Perception:
         centre = jnp.where(fresh, centre, state.centre)
     ir = sensing.ir_readings(config, state.pose)
     reception = comms.hear(config, params, state)
-    modulated = comms.modulate(config, params, stimulus, reception)
+    if config.modulation is None:
+        modulated = comms.modulate(config, params, stimulus, reception)
+    else:   # a user's rule (Config.modulation)
+        modulated = config.modulation(stimulus, reception, params)
     return Perception(stimulus=stimulus, centre=centre, ir=ir, reception=reception,
                       modulated=modulated)
 

@@ -15,11 +15,11 @@ import numpy as np
 
 from .. import metrics as mmetrics
 from .. import presets, spec
-from ..config import PARAM_NAMES, Config, Params
+from ..config import FUNCTION_FIELDS, PARAM_NAMES, Config, Params
 
 
 
-CONFIG_KEYS = tuple(f.name for f in dataclasses.fields(Config))
+CONFIG_KEYS = tuple(f.name for f in dataclasses.fields(Config) if f.name not in FUNCTION_FIELDS)
 TOP_KEYS = ("name", "description", "runs", "seed", "backend", "metrics", "claims",
             "config", "base", "settings", "grid")
 BASE_KEYS = ("preset",) + PARAM_NAMES
