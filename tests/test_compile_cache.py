@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from mjxswarm import compile_cache
 
 PROGRAM = r"""
@@ -45,6 +47,7 @@ def test_default_folder_follows_environment(monkeypatch, tmp_path):
     assert compile_cache.default_dir() == tmp_path / "x" / "mjxswarm" / "jax"
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_sweep_cli_flag_skips_the_cache(tmp_path):
     sweep = tmp_path / "tiny.toml"
     sweep.write_text('name = "tiny"\nruns = 2\n[config]\nhorizon_s = 0.5\n'

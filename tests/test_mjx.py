@@ -52,6 +52,7 @@ def test_init_rejects_wrong_pose_shape():
         P.Tuning(iterations=0)
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_same_config_traced_twice():
     """The cached model is built outside any trace: a second compilation of the same
     Config (another batch size) must not meet a leaked tracer."""
@@ -105,6 +106,7 @@ def _crowd(c, steps, seed=0):
     return np.asarray(run(pose))
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_contacts_keep_robots_apart_and_inside():
     c = MJX
     poses = _crowd(c, 300)
@@ -118,6 +120,7 @@ def test_contacts_keep_robots_apart_and_inside():
     assert beyond > -1e-3, "no robot reached the wall: the test lost its point"
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_mjx_simulation_keeps_bounds():
     """A whole (short) simulated run on MJX: robots stay inside, overlaps under 2 mm."""
     c = MJX.replace(horizon_s=20.0)
@@ -129,6 +132,7 @@ def test_mjx_simulation_keeps_bounds():
     assert ro.metrics["distance_m"] > 0.5          # the robots did drive about
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_backends_agree_reduced():
     """CI version of the backend agreement (docs/mjx.md has the 40-run, 180 s one):
     16 runs of 60 s for fig3a, fig5b and fig9a; every mean differs by less than 2.5

@@ -120,6 +120,7 @@ def test_reference_events_spawn_over_the_codes_square():
     assert np.abs(xy).max() <= 0.95 and np.abs(xy).max() > 0.94
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_chained_runs_keep_the_controllers_and_nothing_else():
     """chain_runs: run 0 is the unchained run 0; later runs start with the thresholds the
     previous run ended with (here adaptive ones), so they differ from fresh runs; a row is

@@ -58,3 +58,25 @@ def test_notebook_runs_sweep_and_draws_every_figure(tmp_path, monkeypatch):
     assert checked >= 10
     counts = _text(nb.cells[-1])
     assert re.search(r"\d+ of \d+ claims hold on these runs; \d+ of \d+ on the original's", counts)
+
+
+CUSTOM = NOTEBOOK.parent / "custom_strategy.ipynb"
+
+
+def test_custom_strategy_notebook_writes_a_strategy_and_tunes_it(monkeypatch):
+    """notebooks/custom_strategy.ipynb (quick mode: 3 robots, 6 s): a response rule of its
+    own in Config, tuned by mjxswarm.pso.minimize over evaluate_fn, compared with 3a."""
+    nb = nbformat.read(CUSTOM, as_version=4)
+    assert all(not c.outputs for c in nb.cells if c.cell_type == "code")
+    monkeypatch.setenv("MJXSWARM_NOTEBOOK_QUICK", "1")
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    NotebookClient(nb, timeout=300, kernel_name="python3",
+                   resources={"metadata": {"path": str(CUSTOM.parent)}}).execute()
+    assert not [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
+                if o.output_type == "error"]
+    text = "".join(_text(c) for c in nb.cells if c.cell_type == "code")
+    found = re.search(r"best: theta = (\S+) px, slope k = (\S+);", text)
+    assert found, text
+    theta, slope = float(found.group(1)), float(found.group(2))
+    assert 3.0 <= theta <= 20.0 and 0.5 <= slope <= 20.0          # inside the search box
+    assert "paired difference" in text and "n = 4" in text

@@ -74,6 +74,7 @@ def camera_validation(n_scenes=200, seed=0, config=C):
                 occluded_views=occluded_views, views_with_colour=seen_views)
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_camera_matches_mujoco_renderer(gl):
     """The issue's validation: >= 200 random scenes; labels agree on >= 98 % of pixels and
     every colour's largest run is within 1 px in >= 95 % of views."""

@@ -173,7 +173,7 @@ def test_fsm_rules_hold_along_a_run(default_runs):
 def test_threshold_far_above_any_stimulus_processes_nothing():
     """Nobody leaves S1 or moves, and no event appears under a robot (respawn avoids
     them), so nothing is processed in any run."""
-    df = mjxswarm.simulate(DEFAULT, Params(theta=1000.0), runs=40, seed=0)
+    df = mjxswarm.simulate(DEFAULT.replace(horizon_s=18.0), Params(theta=1000.0), runs=8, seed=0)
     assert (df["tasks"] == 0).all()
     assert (df["distance_m"] == 0.0).all()                   # spinning on the spot
     assert (df["frac_s1"] == 1.0).all()
@@ -194,6 +194,7 @@ def test_metrics_with_no_task_count_n_as_one():
     assert float(m["tasks_per_min"]) == pytest.approx(4 / (100 * 0.064 / 60))
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_full_episodes_do_not_depend_on_batch_size():
     """Whole 180 s default runs give the same bits alone as inside a larger, odd-sized
     batch (XLA vectorises differently per batch shape; float sums are order-fixed so

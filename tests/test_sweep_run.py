@@ -145,6 +145,7 @@ def test_resume_refuses_a_changed_sweep(tiny):
     assert len(list((g2 / "chunks").glob("chunk_*.parquet"))) == 5
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_one_and_four_devices_identical(tiny):
     d, f, _, _, _ = tiny
     env = {**ENV, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
@@ -160,6 +161,7 @@ def test_one_and_four_devices_identical(tiny):
 SLOW = TINY.replace("horizon_s = 3", "horizon_s = 40").replace("runs = 5", "runs = 12")
 
 
+@pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_kill_9_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
     f = tmp_path / "slow.toml"
     f.write_text(SLOW)
