@@ -1,19 +1,16 @@
-"""Sweep files: schema errors (located, listing valid keys), expansion of settings and grids,
-the shipped figure files against the paper's captions, and the shared io/tables/spec
-helpers. No simulation runs here."""
+"""Sweep files (mjxswarm.sweep.schema): schema errors (located, listing valid keys),
+expansion of settings and grids, the shipped figure files against the paper's captions.
+No simulation runs here."""
 from __future__ import annotations
 
-import json
 import math
-import os
 import re
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
-from mjxswarm import Params, files, io as mio, presets, spec, sweep, tables
+from mjxswarm import Params, presets, sweep
 from mjxswarm.spec import SpecError
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
@@ -313,111 +310,3 @@ def test_paper_file_holds_all_18_settings():
         f = sweep.load(SWEEPS / f"{file}.toml")
         idx = [s.labels.index(figure.split("_")[0][3:] + l) for l in f.labels]
         assert [s.captions[i] for i in idx] == list(f.captions)
-
-
-def test_default_file_found_from_any_directory(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    p = sweep.default_sweep_file()
-    assert p.name == "paper.toml" and p.is_file()
-    assert sweep.resolve_file("fig5_6_adaptive") == SWEEPS / "fig5_6_adaptive.toml"
-
-
-def test_missing_default_file_is_a_clear_error(monkeypatch, tmp_path):
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(files, "sweeps_dir", lambda: None)
-    with pytest.raises(SpecError, match="pass a sweep file"):
-        sweep.default_sweep_file()
-
-
-# ---- chunking -----------------------------------------------------------------------
-
-def test_plan_chunks_cover_every_run_once():
-    for total, size in ((720, 90), (7, 3), (5, 10), (1, 1)):
-        ch = sweep.plan_chunks(total, size)
-        flat = [i for a, b in ch for i in range(a, b)]
-        assert flat == list(range(total)) and all(b - a <= size for a, b in ch)
-
-
-def test_auto_chunk_size():
-    arena = sweep.per_arena_bytes(sweep.load(SWEEPS / "paper.toml").config)
-    c = sweep.auto_chunk_size(720, 1, "cpu", arena, 4 * 2**30)
-    assert c == 720                         # below the CPU's efficient batch: one call
-    c = sweep.auto_chunk_size(40_000, 1, "cpu", arena, 4 * 2**30)
-    assert c == 4000                        # a large grid: 10 balanced chunks of <= 4096
-    assert sweep.auto_chunk_size(720, 1, "gpu", arena, 40 * 2**30) == 720   # one call
-    c = sweep.auto_chunk_size(40_000, 1, "gpu", arena, 40 * 2**30)
-    assert c == 20_000                      # balanced: two equal calls, little padding
-    assert sweep.auto_chunk_size(40_000, 4, "cpu", arena, 4 * 2**30) % 4 == 0
-    small = sweep.auto_chunk_size(40_000, 1, "gpu", arena, 100 * arena)
-    assert small <= 100                     # the memory budget wins
-    assert sweep.auto_chunk_size(3, 4, "cpu", arena, 2**30) == 4
-
-
-# ---- shared helpers -----------------------------------------------------------------
-
-def test_summarise_and_interval():
-    df = pd.DataFrame({"g": ["x"] * 4 + ["y"] * 3 + ["z"], "m": [1., 2, 3, 4, 10, 12, 11, 5]})
-    with pytest.warns(tables.SmallSampleWarning, match="z"):     # 1 run: no interval
-        s = tables.summarise(df, "g", ["m"])
-    assert list(s["g"]) == ["x", "y", "z"] and list(s["runs"]) == [4, 3, 1]
-    assert s["m_mean"].tolist() == [2.5, 11.0, 5.0]
-    assert s["m_std"].iloc[0] == pytest.approx(np.std([1, 2, 3, 4], ddof=1))
-    assert s["m_sem"].iloc[0] == pytest.approx(s["m_std"].iloc[0] / 2)
-    assert (s["m_ci_low"] <= s["m_mean"]).iloc[:2].all() and (s["m_mean"] <= s["m_ci_high"]).iloc[:2].all()
-    # Student t: mean ± t(0.975, 3) * sem
-    assert s["m_ci_high"].iloc[0] - 2.5 == pytest.approx(3.182446 * s["m_sem"].iloc[0], rel=1e-6)
-    assert np.isnan(s["m_ci_low"].iloc[2]) and np.isnan(s["m_std"].iloc[2])
-    with pytest.warns(tables.SmallSampleWarning):
-        again = tables.summarise(df.iloc[::-1], "g", ["m"])
-    assert again.set_index("g").loc["x", "m_ci_low"] == s.set_index("g").loc["x", "m_ci_low"]
-    rng = np.random.default_rng(0)
-    lo, hi = tables.bootstrap_ci(rng.normal(0, 1, 400), n_boot=2000, seed=0)
-    assert -0.2 < lo < 0 < hi < 0.2 and hi - lo == pytest.approx(2 * 1.96 / 20, rel=0.2)
-    text = tables.format_table(s, ["m"])
-    assert "2.500 ± 1.291" in text and text.splitlines()[0].split()[:3] == ["g", "runs", "m"]
-
-
-def test_atomic_writes_leave_whole_files_only(tmp_path):
-    mio.atomic_write_text(tmp_path / "a" / "t.txt", "one")
-    mio.atomic_write_text(tmp_path / "a" / "t.txt", "two")
-    mio.atomic_write_json(tmp_path / "a" / "j.json", {"x": np.float32(1.5), "inf": math.inf})
-    df = pd.DataFrame({"a": [1, 2]})
-    mio.atomic_write_parquet(df, tmp_path / "a" / "d.parquet")
-    assert (tmp_path / "a" / "t.txt").read_text() == "two"
-    assert json.loads((tmp_path / "a" / "j.json").read_text()) == {"x": 1.5, "inf": math.inf}
-    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "a" / "d.parquet"), df)
-    assert sorted(os.listdir(tmp_path / "a")) == ["d.parquet", "j.json", "t.txt"]
-
-    class Boom(Exception):
-        pass
-
-    def bad(f):
-        f.write(b"partial")
-        raise Boom
-    with pytest.raises(Boom):
-        mio._atomic(tmp_path / "a" / "t.txt", bad)
-    assert (tmp_path / "a" / "t.txt").read_text() == "two"       # old file intact
-    assert sorted(os.listdir(tmp_path / "a")) == ["d.parquet", "j.json", "t.txt"]
-
-
-def test_manifest_says_what_made_a_result():
-    m = mio.manifest(extra_key=1)
-    for k in ("version", "jax", "python", "platform", "devices", "git_revision", "created_utc"):
-        assert k in m
-    assert m["extra_key"] == 1 and m["devices"]
-
-
-def test_spec_line_index_and_conversion():
-    text = ('a = 1\n[t]\nx = 2\ninline = { p = 3, q = 4 }\n[[arr]]\nk = 5\n[[arr]]\nk = 6\n'
-            'arr2 = [\n  { m = 1 },\n  { m = 2 },\n]\n')
-    sp = spec.loads(text, "f.toml")
-    assert sp.line_of(("a",)) == 1 and sp.line_of(("t", "x")) == 3
-    assert sp.line_of(("t", "inline", "q")) == 4
-    assert sp.line_of(("arr", 0, "k")) == 6 and sp.line_of(("arr", 1, "k")) == 8
-    assert sp.line_of(("arr", 1, "arr2", 1, "m")) == 11
-    assert sp.line_of(("t", "missing")) == 2
-    with pytest.raises(SpecError) as e:
-        with sp.converting(("t",)):
-            raise ValueError("x=2 is out of range: allowed < 2")
-    assert e.value.line == 3 and str(e.value).startswith("f.toml:3: t.x: x=2")
-    assert isinstance(e.value, ValueError)

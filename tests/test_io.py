@@ -1,0 +1,42 @@
+"""Output files (mjxswarm.io): atomic writes, manifests."""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mjxswarm import io as mio
+
+
+def test_atomic_writes_leave_whole_files_only(tmp_path):
+    mio.atomic_write_text(tmp_path / "a" / "t.txt", "one")
+    mio.atomic_write_text(tmp_path / "a" / "t.txt", "two")
+    mio.atomic_write_json(tmp_path / "a" / "j.json", {"x": np.float32(1.5), "inf": math.inf})
+    df = pd.DataFrame({"a": [1, 2]})
+    mio.atomic_write_parquet(df, tmp_path / "a" / "d.parquet")
+    assert (tmp_path / "a" / "t.txt").read_text() == "two"
+    assert json.loads((tmp_path / "a" / "j.json").read_text()) == {"x": 1.5, "inf": math.inf}
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "a" / "d.parquet"), df)
+    assert sorted(os.listdir(tmp_path / "a")) == ["d.parquet", "j.json", "t.txt"]
+
+    class Boom(Exception):
+        pass
+
+    def bad(f):
+        f.write(b"partial")
+        raise Boom
+    with pytest.raises(Boom):
+        mio._atomic(tmp_path / "a" / "t.txt", bad)
+    assert (tmp_path / "a" / "t.txt").read_text() == "two"       # old file intact
+    assert sorted(os.listdir(tmp_path / "a")) == ["d.parquet", "j.json", "t.txt"]
+
+
+def test_manifest_says_what_made_a_result():
+    m = mio.manifest(extra_key=1)
+    for k in ("version", "jax", "python", "platform", "devices", "git_revision", "created_utc"):
+        assert k in m
+    assert m["extra_key"] == 1 and m["devices"]
