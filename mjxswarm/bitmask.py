@@ -10,20 +10,20 @@ import numpy as np
 ZERO = np.uint32(0)   # a word with no pixel set
 
 
-def low_bits(bits):
+def low_bits(bits: jax.Array) -> jax.Array:
     """uint32 words with their `bits` lowest bits set; bits int32 in [0, 32]."""
     return jnp.where(bits >= 32, np.uint32(0xFFFFFFFF),
                      (np.uint32(1) << jnp.minimum(bits, 31).astype(jnp.uint32)) - np.uint32(1))
 
 
-def below(n):
+def below(n: jax.Array) -> jax.Array:
     """64-bit masks with bits 0 .. n-1 set, as (..., 2) uint32 words (lo, hi); n int32
     (...) in [0, 63]. The two words share each operation (one array, not a pair), so
     XLA fuses them as one value."""
     return low_bits(jnp.clip(n[..., None] - np.array([0, 32], np.int32), 0, 32))
 
 
-def shift_right(word, s):
+def shift_right(word: tuple[jax.Array, jax.Array], s: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Logical right shift of 64-bit masks held as (lo, hi) uint32 words; 0 <= s < 64
     (a Python int or an int array). JAX keeps 64-bit integers off by default."""
     lo, hi = word
@@ -36,11 +36,12 @@ def shift_right(word, s):
     return jnp.where(big, lo_big, lo_small), jnp.where(big, 0, hi >> small)
 
 
-def and_(a, b):
+def and_(a: tuple[jax.Array, jax.Array], b: tuple[jax.Array, jax.Array]) -> tuple[jax.Array,
+         jax.Array]:
     return a[0] & b[0], a[1] & b[1]
 
 
-def lowest_bit(word):
+def lowest_bit(word: tuple[jax.Array, jax.Array]) -> jax.Array:
     """Index of the lowest set bit of a (lo, hi) mask (64 where none)."""
     lo, hi = word
 
@@ -50,7 +51,7 @@ def lowest_bit(word):
     return jnp.where(lo != 0, ctz(lo), jnp.where(hi != 0, 32 + ctz(hi), 64))
 
 
-def pack_row(row, n_colours: int = 3):
+def pack_row(row: jax.Array, n_colours: int = 3) -> tuple[jax.Array, jax.Array]:
     """Per colour, a label row's pixels as 64-bit masks (lo, hi), each (..., C) uint32,
     the form `camera_masks` returns. row (..., W) labels (-1 none), W <= 63."""
     row = jnp.asarray(row, jnp.int32)

@@ -44,7 +44,8 @@ def _circles(config: Config, pose, centres, radius):
                               centres[:, 0], centres[:, 1], radius)
 
 
-def circles_seen_from(config: Config, x, y, c, s, cx, cy, radius):
+def circles_seen_from(config: Config, x: jax.Array, y: jax.Array, c: jax.Array, s: jax.Array,
+                      cx: jax.Array, cy: jax.Array, radius: jax.Array) -> tuple:
     """Circles centred at (cx, cy) with `radius` (m) as seen from the camera of a robot
     at (x, y) with heading (c, s) = (cos, sin); all arguments broadcast together.
 
@@ -63,7 +64,8 @@ def circles_seen_from(config: Config, x, y, c, s, cx, cy, radius):
     return fwd, left, dist2, reach, near, dist2 < radius**2
 
 
-def span_pixels(config: Config, circles, radius):
+def span_pixels(config: Config, circles: tuple, radius: jax.Array) -> tuple[jax.Array,
+                jax.Array]:
     """Angular-width projection of circles onto the image row, without trigonometry.
 
     A circle at camera-frame offset (x, y), distance D, radius r, has its tangent rays
@@ -103,7 +105,8 @@ def _spans(config: Config, pose, centres, radius):
 _NO_HIT = np.int32(2**31 - 1)
 
 
-def object_keys(config: Config, circles, top, label, excluded):
+def object_keys(config: Config, circles: tuple, top: jax.Array, label: jax.Array,
+                excluded: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Which objects the camera row sees, and their occlusion keys.
 
     circles: `circles_seen_from`'s output; top: the objects' heights (m); label: 0 for
@@ -131,7 +134,8 @@ def _materialise(*arrays):
     return tuple(jnp.zeros_like(a).at[index].set(a, unique_indices=True) for a in arrays)
 
 
-def camera_masks(config: Config, pose, robots_xy, events_xy, events_colour):
+def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_xy: jax.Array,
+                 events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Per colour, the analysed camera row's pixels of that colour, as 64-bit masks.
 
     Arguments as `camera_row`, except that pose may hold several observers, (..., 3).
@@ -206,7 +210,8 @@ def _check_camera_inputs(config: Config, pose, robots_xy, events_xy, events_colo
                          f"0..{config.n_colours - 1} (n_colours={config.n_colours})")
 
 
-def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
+def camera_row(config: Config, pose: jax.Array, robots_xy: jax.Array, events_xy: jax.Array,
+               events_colour: jax.Array) -> jax.Array:
     """Labels of the analysed camera row for one observing robot.
 
     pose: (3,) x, y (m), heading (rad, CCW from +x); robots_xy: (R, 2) all robots'
@@ -224,7 +229,8 @@ def camera_row(config: Config, pose, robots_xy, events_xy, events_colour):
     return jnp.where(jnp.any(shows, axis=0), jnp.argmax(shows, axis=0), -1).astype(jnp.int32)
 
 
-def interval_stimuli(config: Config, pose, events_xy, events_colour):
+def interval_stimuli(config: Config, pose: jax.Array, events_xy: jax.Array,
+                     events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Cheaper camera: per colour, the pixel span (clipped to the field of view) of the
     nearest event of that colour in view; no occlusion by robots or other events.
     Same outputs as `stimuli(camera_row(...))`."""
@@ -245,6 +251,7 @@ def interval_stimuli(config: Config, pose, events_xy, events_colour):
     return size, centre.astype(jnp.float32)
 
 
-def arena_camera_masks(config: Config, poses, events_xy, events_colour):
+def arena_camera_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
+                       events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """`camera_masks` of every robot of one arena, poses (R, 3): (lo, hi), each (R, C)."""
     return jax.vmap(lambda p: camera_masks(config, p, poses[:, :2], events_xy, events_colour))(poses)

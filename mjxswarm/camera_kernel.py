@@ -98,7 +98,8 @@ def _kernel(config: Config, rob_ref, ev_ref, col_ref, out_ref):
         out_ref[row, :] = jnp.zeros(xs[0].shape, jnp.uint32)
 
 
-def batched_masks(config: Config, poses, events_xy, events_colour):
+def batched_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
+                  events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """`camera.camera_masks` of every robot of B arenas in one kernel.
 
     poses (B, R, 3), events_xy (B, M, 2), events_colour (B, M). Returns (lo, hi), each
@@ -132,8 +133,9 @@ def batched_masks(config: Config, poses, events_xy, events_colour):
     return words[..., 0], words[..., 1]
 
 
-def arena_masks(config: Config, poses, events_xy, events_colour,
-                min_batch: int = KERNEL_MIN_BATCH):
+def arena_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
+                events_colour: jax.Array, min_batch: int = KERNEL_MIN_BATCH) -> tuple[jax.Array,
+                jax.Array]:
     """Camera masks (lo, hi), each (R, C) uint32, of every robot of one arena: poses (R, 3),
     events_xy (M, 2), events_colour (M,). Under `vmap` over at least `min_batch` arenas:
     `batched_masks` (the simulator passes 1 where its plan chose the kernel)."""

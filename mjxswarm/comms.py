@@ -15,7 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .config import Config
+from .config import Config, Params
 from .numerics import ordered_sum, take_or_zero
 from .state import S2, SimState
 
@@ -30,7 +30,8 @@ def _pair_strength(params, positions):
     return r2, strength
 
 
-def reception(config: Config, params, positions, emission, colour):
+def reception(config: Config, params: Params, positions: jax.Array, emission: jax.Array,
+              colour: jax.Array) -> jax.Array:
     """(R, C) normalised reception of each colour at each robot.
 
     positions (R, 2) m; emission (R,) closeness in [0, 1] sent by robots in S2 (0 = silent);
@@ -47,7 +48,8 @@ def reception(config: Config, params, positions, emission, colour):
     return jnp.minimum(ordered_sum(weight[:, :, None] * onehot[None, :, :], axis=1), 1.0)
 
 
-def reception_packets(config: Config, params, positions, vectors, packets):
+def reception_packets(config: Config, params: Params, positions: jax.Array, vectors: jax.Array,
+                      packets: jax.Array) -> jax.Array:
     """(R, C) reception as the reference controller computes it (Config.emission = "sticky").
 
     positions (R, 2) m; vectors (R, C) what each robot sends (its last closeness of every
@@ -67,7 +69,8 @@ def reception_packets(config: Config, params, positions, vectors, packets):
     return jnp.where(count > 1, total / jnp.maximum(count, 1.0), total)
 
 
-def modulate(config: Config, params, stimulus: jax.Array, received: jax.Array) -> jax.Array:
+def modulate(config: Config, params: Params, stimulus: jax.Array,
+             received: jax.Array) -> jax.Array:
     """Eq. (1) on stimuli (R, C) px with reception (R, C); returns px, never negative.
     With alpha = beta = 0 (private strategies) the stimulus is unchanged."""
     w = config.camera_width
@@ -79,7 +82,7 @@ def modulate(config: Config, params, stimulus: jax.Array, received: jax.Array) -
     return out
 
 
-def hear(config: Config, params, state: SimState) -> jax.Array:
+def hear(config: Config, params: Params, state: SimState) -> jax.Array:
     """(R, C) reception of each colour at each robot of the emissions in `state` (sent at
     the end of the previous step), by Config.emission's rule."""
     if config.emission == "sticky":

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from . import policy
-from .config import BRAITENBERG_W, IR_LUT_VALUE, Config
+from .config import BRAITENBERG_W, IR_LUT_VALUE, Config, Params
 from .numerics import ordered_sum, take_or_zero
 from .state import S1, S2, S3, SimState
 
@@ -35,7 +35,7 @@ def avoidance(ir: jax.Array, bias: float = IR_BIAS) -> tuple[jax.Array, jax.Arra
     return ordered_sum(excess * w[8:], -1) / 80.0, ordered_sum(excess * w[:8], -1) / 80.0
 
 
-def wheel_speeds(config: Config, params, fsm: jax.Array, target_px: jax.Array,
+def wheel_speeds(config: Config, params: Params, fsm: jax.Array, target_px: jax.Array,
                  ir: jax.Array) -> jax.Array:
     """(R, 2) left, right wheel speeds (steps/s), clipped to +-max_wheel_speed.
 
@@ -67,7 +67,7 @@ class Decision(NamedTuple):
     arrived: jax.Array        # (R,) bool, S2 -> S3 this step
 
 
-def decide(config: Config, params, state: SimState, stimulus: jax.Array,
+def decide(config: Config, params: Params, state: SimState, stimulus: jax.Array,
            modulated: jax.Array, key: jax.Array) -> Decision:
     """Threshold response and FSM transitions of every robot.
 
@@ -109,7 +109,7 @@ class Action(NamedTuple):
     wheels: jax.Array   # (R, 2) left, right wheel speeds (steps/s)
 
 
-def act(config: Config, params, decision: Decision, centre: jax.Array,
+def act(config: Config, params: Params, decision: Decision, centre: jax.Array,
         ir: jax.Array) -> Action:
     """Wheel commands for the decided states: centre (R, C) the centre pixel of each
     colour's largest run, ir (R, 8) the IR readings."""
@@ -129,7 +129,7 @@ class Progress(NamedTuple):
     state_steps: jax.Array  # (R, 3) steps spent in S1, S2, S3 so far
 
 
-def finish(config: Config, params, state: SimState, decision: Decision,
+def finish(config: Config, params: Params, state: SimState, decision: Decision,
            processed: jax.Array) -> Progress:
     """S3 countdown and S3 -> S1, threshold adaptation and specialisation on tasks.
 

@@ -6,7 +6,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .config import Config
+from .config import Config, Params
 from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, select
 
 
@@ -22,7 +22,8 @@ def _side_coordinate(q, share, half):
     return jnp.where(q < share, left, right)
 
 
-def spawn(config: Config, key, robots_xy, shape=(), side_share=0.5):
+def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (),
+          side_share: float | jax.Array = 0.5) -> tuple[jax.Array, jax.Array]:
     """Positions (..., 2) inside the arena, clear of robots, and uniform colours (...).
 
     Positions are uniform when side_share = 0.5 (the default, as the paper and the
@@ -75,7 +76,7 @@ class EventUpdate(NamedTuple):
     completed: jax.Array       # () events finished this step
 
 
-def process(config: Config, params, key: jax.Array, positions: jax.Array,
+def process(config: Config, params: Params, key: jax.Array, positions: jax.Array,
             events_xy: jax.Array, events_colour: jax.Array,
             events_work: jax.Array) -> EventUpdate:
     """One control step of event processing.

@@ -34,7 +34,10 @@ import contextlib
 import contextvars
 import dataclasses
 import math
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
+
+if TYPE_CHECKING:
+    from .config import Config
 
 REDUCTIONS = ("native", "chains")
 CAMERAS = ("xla", "kernel")
@@ -120,7 +123,7 @@ class Plan:
         return dataclasses.replace(self, **changes)
 
 
-def plan_for(config, batch: int, devices: int = 1, platform: str | None = None) -> Plan:
+def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None = None) -> Plan:
     """The default plan for `batch` arenas of `config` split over `devices` devices of
     `platform` ("cpu", "gpu", ...; default: this process's first local device's)."""
     if platform is None:

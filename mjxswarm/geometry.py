@@ -1,15 +1,17 @@
 """Ray, circle and wall maths shared by the camera and the IR sensors (planar, metres, rad)."""
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 
-def wrap_angle(a):
+def wrap_angle(a: jax.Array) -> jax.Array:
     """Angle(s) wrapped to [-pi, pi)."""
     return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
 
 
-def ray_circle_distance(origin, direction, centres, radius):
+def ray_circle_distance(origin: tuple, direction: tuple, centres: jax.Array,
+                        radius: jax.Array) -> jax.Array:
     """Distance along rays to the first crossing of circles; inf where a ray misses.
 
     origin: a pair (ox, oy) of ray origins' coordinates, each (...); direction: a pair
@@ -33,7 +35,7 @@ def ray_circle_distance(origin, direction, centres, radius):
     return jnp.where(inside, 0.0, jnp.where(hit, t, jnp.inf))
 
 
-def ray_wall_distance(origin, direction, half_size):
+def ray_wall_distance(origin: tuple, direction: tuple, half_size: float) -> jax.Array:
     """Distance along rays from inside the square [-h, h]^2 to its walls. origin and
     direction as for `ray_circle_distance`."""
     c, s = direction

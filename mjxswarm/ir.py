@@ -2,6 +2,9 @@
 look-up table."""
 from __future__ import annotations
 
+from typing import Sequence
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -10,7 +13,7 @@ from .geometry import ray_circle_distance, ray_wall_distance
 from .numerics import chain_min
 
 
-def ir_readings(config: Config, poses):
+def ir_readings(config: Config, poses: jax.Array) -> jax.Array:
     """(R, 8) IR values of every robot through the Webots look-up table (linear
     interpolation, clamped at its ends). Sensors sit on the body's rim, one ray each, and
     see other robots and the walls, not events."""
@@ -39,7 +42,8 @@ def _table(distance, value):
     return d, v, slope
 
 
-def lut_reading(dist, distance=IR_LUT_DISTANCE, value=IR_LUT_VALUE):
+def lut_reading(dist: jax.Array, distance: Sequence[float] = IR_LUT_DISTANCE,
+                value: Sequence[float] = IR_LUT_VALUE) -> jax.Array:
     """Webots look-up table by linear interpolation, clamped at both ends. dist in m;
     the table's knots `distance` (m) and readings `value` (default DESIGN.md's e-puck table).
     One multiply-add on the segment the distance falls in, chosen by a chain of selects

@@ -21,6 +21,8 @@ from the devices, outside the traced code.
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import jax
 import jax.numpy as jnp
 
@@ -50,7 +52,7 @@ def _terms(x, axis: int):
     return jnp.moveaxis(jnp.asarray(x), axis, 0)
 
 
-def fold(op, x, axis: int = -1):
+def fold(op: Callable, x: jax.Array, axis: int = -1) -> jax.Array:
     """x reduced along `axis` by the binary elementwise `op`, applied strictly left to
     right: op(op(x[0], x[1]), x[2]) ... For small static axes (a handful of terms); x may
     be a list of the terms (`_terms`)."""
@@ -61,30 +63,30 @@ def fold(op, x, axis: int = -1):
     return total
 
 
-def ordered_sum(x, axis: int = -1):
+def ordered_sum(x: jax.Array, axis: int = -1) -> jax.Array:
     """Sum of x along `axis`, added strictly left to right (same bits for any batch)."""
     return fold(jnp.add, x, axis)
 
 
-def int_sum(x, axis: int = -1):
+def int_sum(x: jax.Array, axis: int = -1) -> jax.Array:
     """Sum of integers (or booleans) along `axis` as int32 (exact in any order)."""
     x = jnp.asarray(x).astype(jnp.int32)
     return jnp.sum(x, axis=axis, dtype=jnp.int32) if _native() else fold(jnp.add, x, axis)
 
 
-def chain_min(x, axis: int = -1):
+def chain_min(x: jax.Array, axis: int = -1) -> jax.Array:
     return jnp.min(x, axis=axis) if _native() else fold(jnp.minimum, x, axis)
 
 
-def chain_max(x, axis: int = -1):
+def chain_max(x: jax.Array, axis: int = -1) -> jax.Array:
     return jnp.max(x, axis=axis) if _native() else fold(jnp.maximum, x, axis)
 
 
-def chain_any(x, axis: int = -1):
+def chain_any(x: jax.Array, axis: int = -1) -> jax.Array:
     return jnp.any(x, axis=axis) if _native() else fold(jnp.logical_or, x, axis)
 
 
-def chain_or(x, axis: int = -1):
+def chain_or(x: jax.Array, axis: int = -1) -> jax.Array:
     """Bitwise OR of unsigned integers along `axis`."""
     if _native():
         x = jnp.asarray(x)
@@ -92,11 +94,11 @@ def chain_or(x, axis: int = -1):
     return fold(jnp.bitwise_or, x, axis)
 
 
-def chain_all(x, axis: int = -1):
+def chain_all(x: jax.Array, axis: int = -1) -> jax.Array:
     return jnp.all(x, axis=axis) if _native() else fold(jnp.logical_and, x, axis)
 
 
-def argmin_first(x, axis: int = -1):
+def argmin_first(x: jax.Array, axis: int = -1) -> tuple[jax.Array, jax.Array]:
     """(min, index of its first occurrence) along `axis`, as jnp.min and jnp.argmin
     (int32; index 0 when every entry is +inf)."""
     if _native():
@@ -110,12 +112,12 @@ def argmin_first(x, axis: int = -1):
     return best, index
 
 
-def argmax_first(x, axis: int = -1):
+def argmax_first(x: jax.Array, axis: int = -1) -> jax.Array:
     """Index of the first maximum along `axis` (int32), as jnp.argmax."""
     return argmin_first(-jnp.asarray(x), axis)[1]
 
 
-def first_true(mask, axis: int = -1):
+def first_true(mask: jax.Array, axis: int = -1) -> jax.Array:
     """Index of the first True along `axis` (int32; 0 when none), as jnp.argmax of a
     boolean mask; mask may be a list of the entries (`_terms`)."""
     if _native():
@@ -129,7 +131,7 @@ def first_true(mask, axis: int = -1):
     return index
 
 
-def select(values, index, axis: int = -1):
+def select(values: jax.Array, index: jax.Array, axis: int = -1) -> jax.Array:
     """values[..., index, ...] along `axis` for an int index array of the other axes'
     shape (out-of-range indices give entry 0): a chain of selects on GPUs, no gather.
     values may be a list of the entries (`_terms`)."""
@@ -146,7 +148,7 @@ def select(values, index, axis: int = -1):
     return out
 
 
-def exact_sum(x, axis: int = -1, resolution: float = 2.0**-24):
+def exact_sum(x: jax.Array, axis: int = -1, resolution: float = 2.0 ** (-24)) -> jax.Array:
     """Sum of x along `axis` in fixed point (multiples of `resolution`, summed as int32):
     integer addition is exact in any order, so any vectorisation gives the same bits,
     at the cost of rounding each term to `resolution` (default 6e-8, about float32's
@@ -155,7 +157,7 @@ def exact_sum(x, axis: int = -1, resolution: float = 2.0**-24):
     return int_sum(q, axis).astype(jnp.float32) * resolution
 
 
-def take_or_zero(values, index):
+def take_or_zero(values: jax.Array, index: jax.Array) -> jax.Array:
     """values (R, C) at a per-row column index (R,): values[r, index[r]], 0 where the
     index is -1 (a robot with no chosen colour)."""
     return jnp.where(index >= 0, select(values, index, axis=1), 0.0)

@@ -4,11 +4,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .config import Config
+from .config import Config, Params
 from .numerics import argmax_first, chain_any, chain_max, first_true, int_sum
 
 
-def response_probability(stimulus, threshold, steepness, zero_threshold_responds: bool = False):
+def response_probability(stimulus: jax.Array, threshold: jax.Array, steepness: jax.Array,
+                         zero_threshold_responds: bool = False) -> jax.Array:
     """P = s^n / (theta^n + s^n), computed in log space: P = sigmoid(n (ln s - ln theta)).
 
     Finite for any n > 0 (n = 30, s = 52, theta = 5 gives ~1, never NaN or inf).
@@ -26,7 +27,8 @@ def response_probability(stimulus, threshold, steepness, zero_threshold_responds
     return p
 
 
-def choose(config: Config, key, probability, stimulus):
+def choose(config: Config, key: jax.Array, probability: jax.Array,
+           stimulus: jax.Array) -> jax.Array:
     """(R,) colour each searching robot picks, -1 for none. probability, stimulus: (R, C).
 
     "unbiased": each colour passes its own draw; the passing colour with the largest
@@ -50,14 +52,15 @@ def choose(config: Config, key, probability, stimulus):
     return jnp.where(chain_any(passed, axis=1), pick, -1).astype(jnp.int32)
 
 
-def adapt_search(params, thresholds, searching):
+def adapt_search(params: Params, thresholds: jax.Array, searching: jax.Array) -> jax.Array:
     """Colour-blind adaptation: thresholds (R, C) fall by delta_theta for each robot that
     stays in search this step (searching (R,) bool), floored at the lost threshold."""
     lowered = jnp.maximum(thresholds - params.delta_theta, params.lost_threshold)
     return jnp.where(searching[:, None] & (params.delta_theta > 0), lowered, thresholds)
 
 
-def adapt_task(params, thresholds, performed, specialised=None, floor: bool = True):
+def adapt_task(params: Params, thresholds: jax.Array, performed: jax.Array,
+               specialised: jax.Array | None = None, floor: bool = True) -> jax.Array:
     """After tasks: performed (R, C) counts of tasks done per robot and colour move every
     colour by +theta_up when adapting (delta_theta > 0); specialised (R, C) counts move the
     colour done by -a and the others by +b. Floored at the lost threshold.

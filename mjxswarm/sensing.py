@@ -24,7 +24,7 @@ __all__ = ["all_stimuli", "stimuli", "mask_stimuli", "pack_row", "camera_masks",
            "arena_camera_masks", "interval_stimuli", "focal_px", "ir_readings", "lut_reading"]
 
 
-def stimuli(row, n_colours: int = 3):
+def stimuli(row: jax.Array, n_colours: int = 3) -> tuple[jax.Array, jax.Array]:
     """Per colour, the largest run of consecutive pixels and its centre pixel.
 
     row: (..., W) labels (-1 none), W <= 63. Returns (size (..., C) float32 px, centre
@@ -38,7 +38,7 @@ def stimuli(row, n_colours: int = 3):
     return mask_stimuli(pack_row(row, n_colours), w)
 
 
-def mask_stimuli(word, w: int):
+def mask_stimuli(word: tuple[jax.Array, jax.Array], w: int) -> tuple[jax.Array, jax.Array]:
     """`stimuli` from per-colour pixel masks word = (lo, hi), each (...) uint32, of a row
     of w <= 63 pixels.
 
@@ -63,7 +63,8 @@ def mask_stimuli(word, w: int):
     return size.astype(jnp.float32), centre.astype(jnp.float32)
 
 
-def all_stimuli(config: Config, poses, events_xy, events_colour):
+def all_stimuli(config: Config, poses: jax.Array, events_xy: jax.Array,
+                events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Camera stimuli of every robot: (size (R, C), centre (R, C))."""
     if config.camera == "interval":
         return jax.vmap(lambda p: interval_stimuli(config, p, events_xy, events_colour))(poses)

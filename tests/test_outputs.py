@@ -140,9 +140,16 @@ PUBLIC = ("mjxswarm.sim", "mjxswarm.sweep", "mjxswarm.tables", "mjxswarm.plots",
           "mjxswarm.presets", "mjxswarm.metrics", "mjxswarm.render", "mjxswarm.spec",
           "mjxswarm.compare", "mjxswarm.results", "mjxswarm.pso.tune",
           "mjxswarm.pso.tunespec", "mjxswarm.pso.minimize", "mjxswarm.pso.plots")
+# the internal modules a user extending mjxswarm reads and calls (docs/extending.md)
+INTERNAL = ("mjxswarm.camera", "mjxswarm.bitmask", "mjxswarm.ir", "mjxswarm.sensing",
+            "mjxswarm.controller", "mjxswarm.comms", "mjxswarm.policy", "mjxswarm.events",
+            "mjxswarm.numerics", "mjxswarm.execution", "mjxswarm.budget", "mjxswarm.files",
+            "mjxswarm.geometry", "mjxswarm.config", "mjxswarm.physics", "mjxswarm.physics.planar",
+            "mjxswarm.physics.mjx", "mjxswarm.physics.kinematics", "mjxswarm.camera_kernel",
+            "mjxswarm.sweep.schema", "mjxswarm.sweep.plan", "mjxswarm.sweep.run")
 
 
-@pytest.mark.parametrize("module", PUBLIC)
+@pytest.mark.parametrize("module", PUBLIC + INTERNAL)
 def test_public_functions_are_annotated(module):
     import importlib
     import inspect

@@ -8,10 +8,11 @@ advancing one control step of `config.dt`. Physics knows neither policy nor metr
 from __future__ import annotations
 
 import importlib
+from types import ModuleType
 
 from ..config import Config
 
 
-def backend(config: Config):
+def backend(config: Config) -> ModuleType:
     """The physics module for `config.backend`."""
     return importlib.import_module(f"{__name__}.{config.backend}")

@@ -29,7 +29,7 @@ import math
 import string
 from importlib import resources
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -134,7 +134,7 @@ def _data0(config: Config, tuning: Tuning = TUNING):
         return mjx.make_data(mjx_model(config, tuning))
 
 
-def init(config: Config, pose, tuning: Tuning = TUNING) -> MjxPhysics:
+def init(config: Config, pose: jax.Array, tuning: Tuning = TUNING) -> MjxPhysics:
     """Physics state at rest for robot poses (R, 3): x, y (m), heading (rad)."""
     pose = jnp.asarray(pose, jnp.float32)
     if pose.shape != (config.n_robots, 3):
@@ -148,7 +148,8 @@ def _wrap(qpos):
     return qpos.at[2::3].set((yaw + jnp.pi) % (2 * jnp.pi) - jnp.pi)
 
 
-def step(config: Config, physics: MjxPhysics, wheels, tuning: Tuning = TUNING):
+def step(config: Config, physics: MjxPhysics, wheels: jax.Array,
+         tuning: Tuning = TUNING) -> tuple[Any, jax.Array]:
     """One control step of `config.dt` in `config.mjx_substeps` mjx.step calls.
 
     wheels (R, 2) left, right in e-puck steps/s. Returns (MjxPhysics, pose (R, 3)).

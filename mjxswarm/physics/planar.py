@@ -7,6 +7,8 @@ Events are not solid.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,11 +18,11 @@ from .kinematics import twist
 from ..numerics import exact_sum
 
 
-def init(config: Config, pose):
+def init(config: Config, pose: jax.Array) -> Any:
     return pose
 
 
-def resolve_contacts(config: Config, xy):
+def resolve_contacts(config: Config, xy: jax.Array) -> jax.Array:
     """Separate overlapping robots and keep them inside the arena. xy (R, 2) m."""
     r = config.robot_radius
     n = xy.shape[0]
@@ -44,7 +46,7 @@ def resolve_contacts(config: Config, xy):
     return jnp.stack([x, y], axis=-1)
 
 
-def step(config: Config, pose, wheels):
+def step(config: Config, pose: jax.Array, wheels: jax.Array) -> tuple[Any, jax.Array]:
     v, omega = twist(config, wheels)
     dt = config.dt
     h = pose[:, 2]

@@ -21,6 +21,8 @@ summary, figure), __main__ (the command line); files.py finds the shipped sweep 
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 from ..budget import memory_budget, per_arena_bytes
 from ..files import default_sweep_file, resolve_file, sweeps_dir
 from .plan import auto_chunk_size, plan_chunks
@@ -29,7 +31,7 @@ from .schema import (BASE_KEYS, CONFIG_KEYS, DEFAULT_METRICS, GRID_KEYS, MAX_RUN
                      SETTING_KEYS, TOP_KEYS, Sweep, SweepError, load, loads, parse, results_hash)
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """`python -m mjxswarm.sweep` (see __main__.py)."""
     from .__main__ import main as cli
     return cli(argv)
