@@ -25,6 +25,7 @@ from typing import Sequence
 
 from ..budget import memory_budget, per_arena_bytes
 from ..files import default_sweep_file, resolve_file, sweeps_dir
+from ..spec import SpecError
 from .plan import auto_chunk_size, plan_chunks
 from .run import _chunk_path, figure, run, summarise, textwrap_claim
 from .schema import (BASE_KEYS, CONFIG_KEYS, DEFAULT_METRICS, GRID_KEYS, MAX_RUNS, MAX_SETTINGS,
@@ -41,4 +42,4 @@ __all__ = ["Sweep", "SweepError", "load", "loads", "parse", "plan_chunks", "auto
            "run", "summarise", "figure", "default_sweep_file", "sweeps_dir", "resolve_file",
            "main", "TOP_KEYS", "SETTING_KEYS", "BASE_KEYS", "CONFIG_KEYS", "GRID_KEYS",
            "DEFAULT_METRICS", "MAX_RUNS", "MAX_SETTINGS", "memory_budget", "per_arena_bytes",
-           "results_hash", "textwrap_claim", "_chunk_path"]
+           "results_hash", "textwrap_claim", "SpecError", "_chunk_path"]
