@@ -42,15 +42,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import claims, original, presets
-from .config import PARAM_NAMES, Config, Params
+from .config import CALIBRATED_PARAMS, PARAM_NAMES, Config, Params
 
 __all__ = ["PAPER_LABELS", "CALIBRATED_PARAMS", "Choice", "fidelity_loss", "load_file",
            "calibrate", "main"]
 
-# The calibrated model's Params values (`Config.calibrated()` with these on every setting;
-# claims/fidelity model "calibrated"): from `python -m mjxswarm.calibrate` on its file's
-# seed, docs/fidelity.md "Calibration" gives the run.
-CALIBRATED_PARAMS = {"wheel_slip": 0.1449}
 
 PAPER_LABELS = tuple(f"{f}{c}" for f, cs in (("3", "abcdef"), ("5", "abcd"), ("7", "abcd"),
                                              ("9", "abcd")) for c in cs)
@@ -121,7 +117,8 @@ def fidelity_loss(config: Config, names: Sequence[str], values: Any, *, seed: in
     better), and with return_details=True also {"z": {metric: (P, L)}, "agree": (P,)
     settings with |z| < 2 on both metrics, "means": {metric: (P, L)}}.
     """
-    from .sim import _evaluate, _evaluate_chained, run_key
+    from .execution import plan_for
+    from .sim import _evaluate_chained, evaluate_fn, run_key
     _check_names(names, "names")
     values = np.atleast_2d(np.asarray(values, np.float64))
     if values.shape[1] != len(names):
@@ -145,13 +142,12 @@ def fidelity_loss(config: Config, names: Sequence[str], values: Any, *, seed: in
     n_set = len(labels)
     keys = jnp.stack([jnp.stack([run_key(seed, i, r) for r in range(runs)]) for i in range(n_set)])
     keys = jnp.tile(keys, (len(values), 1, 1))                        # (P * L, K, 2)
-    if config.chain_runs:
-        m = _evaluate_chained(config, params, keys)
-        ours = {k: np.asarray(m[k]).reshape(len(values), n_set, runs) for k in METRICS}
+    if config.chain_runs:     # run k of a setting continues run k - 1's controllers
+        m = _evaluate_chained(config, plan_for(config, len(settings)), params, keys)
     else:
         flat = jax.tree_util.tree_map(lambda a: np.repeat(np.asarray(a), runs, axis=0), params)
-        m = _evaluate(config, flat, keys.reshape(-1, keys.shape[-1]))
-        ours = {k: np.asarray(m[k]).reshape(len(values), n_set, runs) for k in METRICS}
+        m = evaluate_fn(config, batch=len(settings) * runs)(flat, keys.reshape(-1, keys.shape[-1]))
+    ours = {k: np.asarray(m[k]).reshape(len(values), n_set, runs) for k in METRICS}
     z = z_scores(ours, theirs)
     # a setting with no task in some run has no finite d/N: counted as a full miss (cap)
     capped = [np.where(np.isfinite(z[k]), np.minimum(np.abs(z[k]), cap), cap) for k in METRICS]
@@ -305,7 +301,7 @@ def format_markdown(result: Mapping, spec: Mapping, seed: int, runs: int) -> str
 
 def main(argv: Sequence[str] | None = None) -> int:
     from . import io
-    from .sweep import sweeps_dir
+    from .files import sweeps_dir
     p = argparse.ArgumentParser(prog="python -m mjxswarm.calibrate", description=__doc__.split("\n\n")[0])
     p.add_argument("file", nargs="?", help="calibration file (default sweeps/pso_calibrate.toml)")
     p.add_argument("--out", default="results/calibration", help="output folder")

@@ -43,7 +43,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .config import PARAM_NAMES
+from .config import CALIBRATED_PARAMS, PARAM_NAMES
 
 __all__ = ["Claim", "CLAIMS", "KINDS", "ALPHA", "EQUIVALENCE_MARGIN", "STRONG_EFFECT",
            "check_claim", "evaluate", "compare_settings", "load_results", "sweeps_needed",
@@ -427,7 +427,6 @@ def model_params(model: str, changes: Mapping | None = None) -> dict:
     calibrated model's values (`calibrate.CALIBRATED_PARAMS`); none for the others."""
     if model not in MODELS:
         raise ValueError(f"model={model!r} is not one of {MODELS}")
-    from .calibrate import CALIBRATED_PARAMS
     out = dict(CALIBRATED_PARAMS) if model == "calibrated" else {}
     out.update(changes or {})
     for k in out:

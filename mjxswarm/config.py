@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 BACKENDS = ("planar", "mjx")
@@ -33,6 +34,9 @@ IR_WORLD_VALUE = (3800.0, 300.0)
 IR_TABLES = ("design", "world")
 START_POSES = ("random", "world")
 WHEEL_NOISES = ("none", "slip")
+# Config fields holding a user's function (extension points, docs/extending.md): not
+# settable from a sweep file, and recorded by name only in output metadata.
+FUNCTION_FIELDS = ("response", "modulation")
 # e-puck IR headings from the front, counter-clockwise positive (rad): ps0..ps7.
 IR_HEADINGS = (-0.30, -0.80, -1.57, -2.64, 2.64, 1.57, 0.80, 0.30)
 # Braitenberg weights of the reference controller: right wheel W[0:8], left W[8:16].
@@ -123,6 +127,16 @@ class Config:
     ir_bias: float = 67.0            # subtracted from IR readings in avoidance: free space (67) gives no turn; code: 300
     start_poses: str = "random"      # robots' poses at each run start: "random" (spawn grid) or "world" (the world file's five)
     wheel_noise: str = "none"        # "slip": each wheel's speed times U(1 - wheel_slip, 1 + wheel_slip) each step (Webots' slipNoise)
+    # Extension points (docs/extending.md): a strategy of one's own without editing mjxswarm.
+    # response(stimulus (R, C) px, threshold (R, C) px, params) -> probability (R, C) in [0, 1]
+    #   of taking each colour, replacing policy.response_probability; stimulus is the
+    #   modulated one (after eq. (1)). None: the paper's s^n / (theta^n + s^n).
+    # modulation(stimulus (R, C) px, reception (R, C) in [0, 1], params) -> (R, C) px,
+    #   replacing eq. (1) (comms.modulate). None: eq. (1).
+    # Both are traced inside the step (jnp operations on arrays, params one setting's Params);
+    # a Config holding them compiles its own program (functions compare by identity).
+    response: Any = None
+    modulation: Any = None
 
     def __post_init__(self) -> None:
         for name in ("n_robots", "n_events", "n_colours", "camera_width", "camera_height",
@@ -177,6 +191,9 @@ class Config:
                f"'world' only with n_robots = 5 and arena_size >= 1.4 m (the world file's five poses "
                f"at (0, 0) and (+-0.6, +-0.6) m; got n_robots={self.n_robots}, arena_size={self.arena_size})")
         _check(self.wheel_noise in WHEEL_NOISES, "wheel_noise", self.wheel_noise, f"one of {WHEEL_NOISES}")
+        for name in ("response", "modulation"):
+            _check(getattr(self, name) is None or callable(getattr(self, name)), name,
+                   getattr(self, name), "None or a function (docs/extending.md)")
         for name in ("spec_floor", "zero_threshold_responds", "chain_runs", "spawn_clear"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "True or False")
         _check(isinstance(self.spawn_margin, (int, float)) and not isinstance(self.spawn_margin, bool)
@@ -236,8 +253,16 @@ class Config:
         fixes, set by the calibration against the original's runs (`mjxswarm.calibrate`,
         sweeps/pso_calibrate.toml, docs/fidelity.md): Webots' wheel slip noise (the
         world asks for the Enki 2-D plugin, which the repository does not ship; without
-        it Webots runs its kinematic mode with slipNoise, Params.wheel_slip)."""
+        it Webots runs its kinematic mode with slipNoise, Params.wheel_slip, whose default
+        is the calibrated value, CALIBRATED_PARAMS)."""
         return cls.reference(**{**dict(wheel_noise="slip"), **changes})
+
+
+# The calibrated model's Params values, also the Params defaults of these fields (so any
+# preset on `Config.calibrated()` is the calibrated model; claims/fidelity model
+# "calibrated" sets them explicitly). From `python -m mjxswarm.calibrate` on
+# sweeps/pso_calibrate.toml's seed; docs/fidelity.md "Calibration" gives the run.
+CALIBRATED_PARAMS = {"wheel_slip": 0.1449}
 
 
 # Params: (name, default, lower bound, upper bound, allow inf, doc). Bounds are inclusive;
@@ -265,8 +290,8 @@ _PARAM_SPEC = (
      "unsuccessful S1 steps before a colour may be chosen (control steps); 19 in the code of figs. 9/10"),
     ("spawn_side_share", 0.5, 0.0, 1.0, False,
      "share of new events placed in the left half of the arena; 0.5 = uniform"),
-    ("wheel_slip", 0.1, 0.0, 1.0, False,
-     "relative wheel-speed noise when Config.wheel_noise = 'slip' (Webots' slipNoise, default 0.1)"),
+    ("wheel_slip", CALIBRATED_PARAMS["wheel_slip"], 0.0, 1.0, False,
+     "relative wheel-speed noise when Config.wheel_noise = 'slip' (calibrated; Webots' slipNoise default is 0.1)"),
 )
 PARAM_NAMES = tuple(s[0] for s in _PARAM_SPEC)
 PARAM_DOCS = {s[0]: s[5] for s in _PARAM_SPEC}
@@ -312,7 +337,11 @@ def _number_array(name: str, raw: Any, doc: str) -> np.ndarray:
 
 class Params:
     """Tunable numbers as float32 arrays. All fields share one shape: () for one
-    setting, (S,) for a batch of S settings. Units in `PARAM_DOCS`."""
+    setting, (S,) for a batch of S settings. Units in `PARAM_DOCS`.
+
+    Buildable inside `jit`, `vmap` or `grad` (e.g. `Params(theta=x)` of a traced x, or
+    `.replace`): traced values are taken as float32 arrays without validation (their
+    values are unknown when tracing); concrete values are validated as always."""
 
     __slots__ = PARAM_NAMES
 
@@ -323,6 +352,12 @@ class Params:
         arrays = {}
         for name, default, lo, hi, allow_inf, doc in _PARAM_SPEC:
             raw = values.get(name, default)
+            if isinstance(raw, jax.core.Tracer):   # inside a transformation: no values yet
+                if raw.ndim > 1:
+                    raise ValueError(f"{name} has shape {raw.shape}: allowed a scalar or a 1-D "
+                                     "batch")
+                arrays[name] = raw.astype(jnp.float32)
+                continue
             given = _number_array(name, raw, doc)
             if isinstance(given, Exception):
                 raise given
@@ -358,7 +393,10 @@ class Params:
                 + ", ".join(f"{n} has {b}" for n, b in batched.items())
                 + "; allowed: scalars and 1-D arrays of one common length") from None
         for name, a in arrays.items():
-            object.__setattr__(self, name, np.broadcast_to(a, shape).copy())
+            if isinstance(a, jax.core.Tracer):
+                object.__setattr__(self, name, jnp.broadcast_to(a, shape))
+            else:
+                object.__setattr__(self, name, np.broadcast_to(a, shape).copy())
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Params is immutable: use .replace(...)")
@@ -385,7 +423,7 @@ class Params:
         return self.shape[0] if self.shape else None
 
     def replace(self, **changes: Any) -> "Params":
-        return Params(**{**self.to_dict(), **changes})
+        return Params(**{**{n: getattr(self, n) for n in PARAM_NAMES}, **changes})
 
     def to_dict(self) -> dict[str, np.ndarray]:
         return {n: np.asarray(getattr(self, n)) for n in PARAM_NAMES}

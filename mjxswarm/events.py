@@ -1,10 +1,12 @@
 """Events (tasks): processing, completion, credit and respawn."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
-from .config import Config
+from .config import Config, Params
 from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, select
 
 
@@ -20,7 +22,8 @@ def _side_coordinate(q, share, half):
     return jnp.where(q < share, left, right)
 
 
-def spawn(config: Config, key, robots_xy, shape=(), side_share=0.5):
+def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (),
+          side_share: float | jax.Array = 0.5) -> tuple[jax.Array, jax.Array]:
     """Positions (..., 2) inside the arena, clear of robots, and uniform colours (...).
 
     Positions are uniform when side_share = 0.5 (the default, as the paper and the
@@ -65,7 +68,17 @@ def spawn(config: Config, key, robots_xy, shape=(), side_share=0.5):
     return xy, colour
 
 
-def process(config: Config, params, key, positions, events_xy, events_colour, events_work):
+class EventUpdate(NamedTuple):
+    events_xy: jax.Array       # (M, 2) m, after respawns
+    events_colour: jax.Array   # (M,)
+    events_work: jax.Array     # (M,) work left, 1 for a new event
+    processed: jax.Array       # (R, C) events credited to each robot this step, per colour
+    completed: jax.Array       # () events finished this step
+
+
+def process(config: Config, params: Params, key: jax.Array, positions: jax.Array,
+            events_xy: jax.Array, events_colour: jax.Array,
+            events_work: jax.Array) -> EventUpdate:
     """One control step of event processing.
 
     An event loses `work_per_step` in each step with at least one robot in contact (more
@@ -73,8 +86,8 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     `config.work_per_robot` (as the reference supervisor does). A finished event is credited to the nearest robot in contact
     and respawns at a uniform position clear of the robots, with a uniform colour and
     full work.
-    positions (R, 2). Returns (events_xy, events_colour, events_work, processed (R, C)
-    counts credited this step, completed () count).
+    positions (R, 2). Returns an EventUpdate (a tuple: events_xy, events_colour,
+    events_work, processed (R, C) counts credited this step, completed () count).
     """
     dx = positions[:, None, 0] - events_xy[None, :, 0]
     dy = positions[:, None, 1] - events_xy[None, :, 1]
@@ -98,4 +111,4 @@ def process(config: Config, params, key, positions, events_xy, events_colour, ev
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
-    return events_xy, events_colour, work, processed, int_sum(done)
+    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))

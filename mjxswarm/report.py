@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from . import io as mio
+from .metrics import PAPER_METRICS
 
 __all__ = ["write", "render_html", "episode", "main"]
 
@@ -85,7 +86,7 @@ def _claims(res: Any) -> list[str]:
     if res.kind != "sweep" or not text:
         return []
     try:
-        from . import sweep
+        from .sweep import schema as sweep
         return list(sweep.loads(text).claims)
     except Exception:   # a file this version cannot read: the report goes on without
         return []
@@ -128,12 +129,12 @@ def render_html(folder: str | Path, gif: Path | None = None) -> str:
     res = results.load(folder)
     man = res.manifest
     inp = man.get("input") or {}
-    metrics = [m for m in ("tasks_per_min", "one_minus_d_per_n", "score") if m in res.metrics]
+    metrics = [m for m in (*PAPER_METRICS, "score") if m in res.metrics]
     title = inp.get("name") or folder.name
     desc = ""
     if res.kind == "sweep" and inp.get("text"):
         try:
-            from . import sweep
+            from .sweep import schema as sweep
             desc = sweep.loads(inp["text"]).description
         except Exception:
             desc = ""

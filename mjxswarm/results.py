@@ -23,7 +23,8 @@ from typing import Any
 import pandas as pd
 
 from . import io as mio
-from .config import Config
+from .metrics import PAPER_METRICS
+from .config import FUNCTION_FIELDS, Config
 
 __all__ = ["Results", "load", "table_metadata", "config_changes", "SCHEMA_VERSION"]
 
@@ -75,7 +76,8 @@ def _config_from(meta: dict, manifest: dict, where: Path) -> Config:
         cfg = inp.get("config") or manifest.get("config")
     if cfg is None:
         raise ValueError(f"{where}: no Config in the Parquet metadata or the manifest")
-    known = {f.name for f in dataclasses.fields(Config)}
+    # a user's function (Config.response, .modulation) is stored by name only: not rebuilt
+    known = {f.name for f in dataclasses.fields(Config)} - set(FUNCTION_FIELDS)
     return Config(**{k: v for k, v in cfg.items() if k in known})
 
 
@@ -103,7 +105,7 @@ def load(path: str | os.PathLike) -> Results:
         runs_path = d / "final.parquet"
         meta = mio.read_parquet_metadata(runs_path)
         runs = pd.read_parquet(runs_path)
-        metrics = [m for m in ("tasks_per_min", "one_minus_d_per_n", "score") if m in runs]
+        metrics = [m for m in (*PAPER_METRICS, "score") if m in runs]
         summary = tables.summarise(runs, "label", metrics)
         best = json.loads((d / "best.json").read_text()) if (d / "best.json").is_file() else None
         history = (pd.read_parquet(d / "history.parquet")

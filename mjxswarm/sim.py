@@ -11,11 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from . import comms, controller, events, metrics, policy, sensing
+from . import comms, controller, events, execution, metrics, presets, sensing
+from .budget import memory_budget, per_arena_bytes
 from .config import PARAM_NAMES, Config, Params
-from .numerics import select
-from .physics import backend
-from .state import S1, S2, S3, SimState
+from .execution import Plan, plan_for
+from .physics import backend, kinematics
+from .state import S1, SimState
 
 
 def _world_poses() -> np.ndarray:
@@ -89,104 +90,108 @@ class StepInfo(NamedTuple):
     completed: jax.Array     # () events processed this step
 
 
-def _take(a, index):
-    """a (R, C) at per-robot colour index (R,); index -1 gives 0."""
-    return jnp.where(index >= 0, select(a, index, axis=1), 0.0)
+class Perception(NamedTuple):
+    """What the robots sense at the start of a step (R robots, C colours)."""
+    stimulus: jax.Array    # (R, C) px, each colour's largest run in the camera row
+    centre: jax.Array      # (R, C) centre pixel of that run (image centre when absent)
+    ir: jax.Array          # (R, 8) IR readings
+    reception: jax.Array   # (R, C) in [0, 1], neighbours' emissions heard
+    modulated: jax.Array   # (R, C) px, the modulated stimulus of eq. (1)
+
+
+def sense(config: Config, params: Params, state: SimState) -> Perception:
+    """Camera stimuli (a new image every camera_period steps, else the last one), IR,
+    reception of the emissions of the last step, and eq. (1)."""
+    stimulus, centre = sensing.all_stimuli(config, state.pose, state.events_xy,
+                                           state.events_colour)
+    if config.camera_period > 1:
+        fresh = (state.t % config.camera_period) == 0
+        stimulus = jnp.where(fresh, stimulus, state.stimulus)
+        centre = jnp.where(fresh, centre, state.centre)
+    ir = sensing.ir_readings(config, state.pose)
+    reception = comms.hear(config, params, state)
+    if config.modulation is None:
+        modulated = comms.modulate(config, params, stimulus, reception)
+    else:   # a user's rule (Config.modulation)
+        modulated = config.modulation(stimulus, reception, params)
+    return Perception(stimulus=stimulus, centre=centre, ir=ir, reception=reception,
+                      modulated=modulated)
+
+
+class Motion(NamedTuple):
+    physics: Any          # the backend's state after the step
+    pose: jax.Array       # (R, 3) after the step
+    moved: jax.Array      # (R,) m, straight-line distance of the step
+
+
+def move(config: Config, state: SimState, wheels: jax.Array) -> Motion:
+    """One control step of physics from the wheel speeds (R, 2) steps/s."""
+    tuning = execution.current().mjx
+    if config.backend == "mjx" and tuning is not None:   # the plan's solver settings
+        physics, pose = backend(config).step(config, state.physics, wheels, tuning)
+    else:
+        physics, pose = backend(config).step(config, state.physics, wheels)
+    step_x, step_y = pose[:, 0] - state.pose[:, 0], pose[:, 1] - state.pose[:, 1]
+    moved = jnp.sqrt(step_x * step_x + step_y * step_y)                      # (R,) m
+    return Motion(physics=physics, pose=pose, moved=moved)
 
 
 def step(config: Config, params: Params, state: SimState) -> tuple[SimState, StepInfo]:
-    """One 64 ms control step: sense -> decide -> act -> physics -> events.
+    """One 64 ms control step, the paper's control loop:
+    sense -> decide -> act -> physics -> events -> finish and emit.
     Returns (new state, StepInfo)."""
     key, k_choice, k_events = jax.random.split(state.key, 3)
-    w = config.camera_width
-    # sense
-    size, centre = sensing.all_stimuli(config, state.pose, state.events_xy, state.events_colour)
-    if config.camera_period > 1:   # a new image every camera_period steps, else the last one
-        fresh = (state.t % config.camera_period) == 0
-        size = jnp.where(fresh, size, state.stimulus)
-        centre = jnp.where(fresh, centre, state.centre)
-    ir = sensing.ir_readings(config, state.pose)
-    if config.emission == "sticky":
-        received = comms.reception_packets(config, params, state.pose[:, :2], state.emission_colours,
-                                           1 + (state.fsm == S2).astype(jnp.int32))
-    else:
-        received = comms.reception(config, params, state.pose[:, :2], state.emission, state.chosen)
-    sigma = comms.modulate(config, params, size, received)
-    # decide
-    in_s1, in_s2 = state.fsm == S1, state.fsm == S2
-    probability = policy.response_probability(sigma, state.thresholds, params.steepness,
-                                              config.zero_threshold_responds)
-    pick = policy.choose(config, k_choice, probability, sigma)
-    start = in_s1 & (pick >= 0)
-    # a choice only after search_delay unsuccessful search steps since entering S1 (the
-    # controller of figs. 9/10: steps > STEPS_SEARCH = 18, i.e. 19)
-    start = start & (state.searched.astype(jnp.float32) >= params.search_delay)
-    thresholds = policy.adapt_search(params, state.thresholds, in_s1 & ~start)
-    chosen = jnp.where(start, pick, state.chosen)
-    going = in_s2 | start
-    lost = going & (_take(sigma, chosen) < params.lost_threshold)
-    arrive = going & ~lost & (_take(size, chosen) > params.perform_threshold)
-    fsm = jnp.where(start, S2, state.fsm)
-    fsm = jnp.where(lost, S1, jnp.where(arrive, S3, fsm))
-    chosen = jnp.where(lost, -1, chosen)
-    timer = jnp.where(arrive, params.process_steps.astype(jnp.int32), state.timer)
-    # act + physics
-    target = jnp.where(chosen >= 0, _take(centre, chosen), (w - 1) / 2.0)
-    wheels = controller.wheel_speeds(config, params, fsm, target, ir)
-    if config.wheel_noise == "slip":   # Webots' kinematic mode: slipNoise per wheel per step
-        wheels = wheels * (1.0 + params.wheel_slip * jax.random.uniform(
-            jax.random.fold_in(k_choice, 1), wheels.shape, minval=-1.0, maxval=1.0))
-    physics, pose = backend(config).step(config, state.physics, wheels)
-    step_x, step_y = pose[:, 0] - state.pose[:, 0], pose[:, 1] - state.pose[:, 1]
-    moved = jnp.sqrt(step_x * step_x + step_y * step_y)                      # (R,) m
-    # events
-    ev_xy, ev_colour, ev_work, processed, done = events.process(
-        config, params, k_events, pose[:, :2], state.events_xy, state.events_colour,
-        state.events_work)
-    # S3 countdown, then the emissions heard next step
-    state_steps = state.state_steps + (fsm[:, None] == jnp.arange(3)).astype(jnp.int32)
-    timer = jnp.where(fsm == S3, timer - 1, timer)
-    finished = (fsm == S3) & (timer <= 0)
-    chosen_1h = chosen[:, None] == jnp.arange(config.n_colours)              # (R, C), none at -1
-    if config.adapt_on == "fsm":    # reference: +1 on S3 -> S1, specialisation on S2 -> S3
-        performed = (finished[:, None] & chosen_1h).astype(jnp.int32)
-        reached = (arrive[:, None] & chosen_1h).astype(jnp.int32)
-        thresholds = policy.adapt_task(params, thresholds, performed, reached, config.spec_floor)
-    else:
-        thresholds = policy.adapt_task(params, thresholds, processed, floor=config.spec_floor)
-    next_fsm = jnp.where(finished, S1, fsm)
-    next_chosen = jnp.where(finished, -1, chosen)
-    # S1 steps done since entering S1 (the step that enters it does not count, as in the
-    # reference controller's `steps`)
-    searched = jnp.where((next_fsm == S1) & in_s1 & ~start, state.searched + 1, 0)
-    emission = jnp.where(next_fsm == S2, _take(size, next_chosen) / w, 0.0)
-    if config.emission == "sticky":   # the code: the chosen colour's entry, never reset
-        emission_colours = jnp.where(chosen_1h, size / w, state.emission_colours)
-    else:
-        emission_colours = state.emission_colours
+    with jax.named_scope("sense"):
+        seen = sense(config, params, state)
+    with jax.named_scope("decide"):
+        decision = controller.decide(config, params, state, seen.stimulus, seen.modulated,
+                                     k_choice)
+    with jax.named_scope("act"):
+        action = controller.act(config, params, decision, seen.centre, seen.ir)
+    with jax.named_scope("physics"):
+        # the colour-choice key folded with 1: no other draw moves when slip is switched on
+        wheels = kinematics.slip(config, params, action.wheels, jax.random.fold_in(k_choice, 1))
+        motion = move(config, state, wheels)
+    with jax.named_scope("events"):
+        ev = events.process(config, params, k_events, motion.pose[:, :2], state.events_xy,
+                            state.events_colour, state.events_work)
+    with jax.named_scope("finish"):
+        progress = controller.finish(config, params, state, decision, ev.processed)
+    with jax.named_scope("emit"):
+        sent = comms.emit(config, progress.fsm, progress.chosen, decision.chosen_onehot,
+                          seen.stimulus, state.emission_colours)
+    kept = config.camera_period > 1   # the last image, for the steps without a new one
     new = SimState(
-        pose=pose, fsm=next_fsm, chosen=next_chosen, timer=timer, searched=searched,
-        stimulus=size if config.camera_period > 1 else state.stimulus,
-        centre=centre if config.camera_period > 1 else state.centre, thresholds=thresholds,
-        emission=emission, emission_colours=emission_colours, events_xy=ev_xy,
-        events_colour=ev_colour, events_work=ev_work,
-        tasks=state.tasks + processed, distance=state.distance + moved,
-        state_steps=state_steps, completed=state.completed + done, t=state.t + 1, key=key,
-        physics=physics)
-    info = StepInfo(pose=pose, fsm=fsm, chosen=chosen, stimulus=size, stimulus_mod=sigma,
-                    thresholds=thresholds, wheels=wheels, events_xy=state.events_xy,
-                    events_colour=state.events_colour, completed=done)
+        pose=motion.pose, fsm=progress.fsm, chosen=progress.chosen, timer=progress.timer,
+        searched=progress.searched,
+        stimulus=seen.stimulus if kept else state.stimulus,
+        centre=seen.centre if kept else state.centre, thresholds=progress.thresholds,
+        emission=sent.emission, emission_colours=sent.emission_colours,
+        events_xy=ev.events_xy, events_colour=ev.events_colour, events_work=ev.events_work,
+        tasks=state.tasks + ev.processed, distance=state.distance + motion.moved,
+        state_steps=progress.state_steps, completed=state.completed + ev.completed,
+        t=state.t + 1, key=key, physics=motion.physics)
+    info = StepInfo(pose=motion.pose, fsm=decision.fsm, chosen=decision.chosen,
+                    stimulus=seen.stimulus, stimulus_mod=seen.modulated,
+                    thresholds=progress.thresholds, wheels=wheels,
+                    events_xy=state.events_xy, events_colour=state.events_colour,
+                    completed=ev.completed)
     return new, info
 
 
-def final_state(config: Config, params: Params, key: jax.Array, unroll: int = 1) -> SimState:
+def final_state(config: Config, params: Params, key: jax.Array,
+                unroll: int | None = None) -> SimState:
     """Run one episode of config.n_steps steps, keeping only the final state. `unroll`
-    steps per iteration of the loop: a speed setting only, the steps are the same."""
+    steps per iteration of the loop (default: the execution plan's): a speed setting
+    only, the steps are the same."""
     return run_from(config, params, reset(config, params, key), unroll)
 
 
-def run_from(config: Config, params: Params, state: SimState, unroll: int = 1) -> SimState:
+def run_from(config: Config, params: Params, state: SimState,
+             unroll: int | None = None) -> SimState:
     """config.n_steps steps from `state`; the final state."""
+    unroll = execution.current().unroll if unroll is None else unroll
+
     def body(state, _):
         return step(config, params, state)[0], None
     state, _ = jax.lax.scan(body, state, None, length=config.n_steps, unroll=unroll)
@@ -205,10 +210,15 @@ def carry_controllers(fresh: SimState, previous: SimState) -> SimState:
     return fresh._replace(**{f: getattr(previous, f) for f in CONTROLLER_FIELDS})
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _evaluate_chained(config, params, keys):
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _evaluate_chained(config, plan, params, keys):
     """Metrics of K chained runs of each of S settings: params (S,), keys (S, K, 2);
     run k starts with the controllers as run k - 1 ended. Returns (S, K) arrays."""
+    with execution.active(plan):
+        return _chained(config, params, keys)
+
+
+def _chained(config, params, keys):
     def one_setting(p, ks):
         first = final_state(config, p, ks[0])
 
@@ -221,18 +231,13 @@ def _evaluate_chained(config, params, keys):
     return jax.vmap(one_setting)(params, keys)
 
 
-def _scan_unroll(batch: int) -> int:
-    """Control steps per loop iteration for a batch of `batch` arenas: 4 for large
-    batches on GPUs, which spreads the loop's fixed cost per iteration over more steps
-    (measured on an H100 at batch 65536: 1.47e8 vs 1.39e8 arena-steps/s), for 2-3x the
-    compile time; 1 elsewhere (at batch 1024 on the H100 about 2.1e7 either way, in
-    separate calls: not worth the compile time; on CPUs it gains nothing)."""
-    from .camera_kernel import KERNEL_MIN_BATCH
-    return 4 if jax.default_backend() == "gpu" and batch >= KERNEL_MIN_BATCH else 1
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _rollout(config, plan, params, key):
+    with execution.active(plan):
+        return _trajectory(config, params, key)
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _rollout(config, params, key):
+def _trajectory(config, params, key):
     def body(state, _):
         return step(config, params, state)
     state0 = reset(config, params, key)
@@ -247,9 +252,10 @@ class Rollout(NamedTuple):
     metrics: dict
 
 
-def rollout(config: Config, params: Params, key: jax.Array) -> Rollout:
+def rollout(config: Config, params: Params, key: jax.Array, plan: Plan | None = None) -> Rollout:
     """One run with its full trajectory (poses, FSM states, stimuli, thresholds, events
-    per step). params must be a single setting; key a PRNG key (e.g. `run_key(0, 0, 0)`)."""
+    per step). params must be a single setting; key a PRNG key (e.g. `run_key(0, 0, 0)`).
+    plan: the execution plan (default `plan_for(config, 1)`)."""
     if not isinstance(params, Params):
         raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
     if params.batch_size is not None:
@@ -264,7 +270,8 @@ def rollout(config: Config, params: Params, key: jax.Array) -> Rollout:
             f"GiB; the limit is {limit / 2**30:.1f} GiB (half this machine's memory): shorten "
             f"horizon_s to at most {limit // per_step * config.dt:.6g} s, or use simulate "
             "(final states only)")
-    initial, final, traj = _rollout(config, params, key)
+    plan = plan_for(config, 1) if plan is None else plan
+    initial, final, traj = _rollout(config, plan, params, key)
     m = {k: np.asarray(v).item() for k, v in metrics.run_metrics(config, final).items()}
     return Rollout(initial, final, traj, m)
 
@@ -325,11 +332,19 @@ def run_key(seed: int, setting: int, run: int) -> jax.Array:
     return jax.random.fold_in(jax.random.fold_in(base, setting), run)
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def _evaluate(config, params, keys):
+def _metrics_of(config: Config, params: Params, keys: jax.Array) -> dict:
+    """Metrics (B,) of a batch of runs, params (B,), keys (B, 2), under the active plan."""
     def one(p, k):
-        return metrics.run_metrics(config, final_state(config, p, k, _scan_unroll(keys.shape[0])))
+        return metrics.run_metrics(config, final_state(config, p, k))
     return jax.vmap(one)(params, keys)
+
+
+def _planned_metrics(config, plan, params, keys):
+    with execution.active(plan):
+        return _metrics_of(config, params, keys)
+
+
+_evaluate_planned = jax.jit(_planned_metrics, static_argnums=(0, 1))
 
 
 def _batch_sharding(n_devices: int):
@@ -364,12 +379,14 @@ def _place(params: Params, keys, n_dev: int):
     return params, keys
 
 
-def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | None = None) -> dict:
+def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | None = None,
+             plan: Plan | None = None) -> dict:
     """Metrics of a flat batch: params with leading axis B, keys (B,) (or (B, 2) raw).
 
     The batch is split over `devices` (default: all local devices) along its axis, padded
     to a multiple of the device count; each run's result depends only on its own params
-    and key. Returns numpy arrays (B,).
+    and key. plan: the execution plan (default `plan_for` this batch and these devices).
+    Returns numpy arrays (B,); `evaluate_fn` gives a jittable form returning JAX arrays.
     """
     b = params.batch_size
     if b is None:
@@ -377,12 +394,48 @@ def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | Non
     keys = jnp.asarray(keys)
     if keys.shape[0] != b:
         raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
-    params, keys = _place(params, keys, _n_devices(devices))
-    out = _evaluate(config, params, keys)
+    n_dev = _n_devices(devices)
+    params, keys = _place(params, keys, n_dev)
+    plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
+    out = _evaluate_planned(config, plan, params, keys)
     return {k: np.asarray(out[k])[:b] for k in metrics.metric_names(config)}
 
 
-def compile_evaluate(config: Config, batch: int, devices: int | None = None) -> Any:
+def evaluate_fn(config: Config, plan: Plan | None = None, *, batch: int = 1,
+                devices: int = 1) -> Callable[[Params, jax.Array], dict]:
+    """A jitted function (params (B,), keys (B, 2)) -> {metric: JAX array (B,)}, the
+    metrics of B runs, usable inside a user's `jit`, `vmap` or `scan` (e.g. an objective
+    built from the metrics). plan: the execution plan (default `plan_for(config, batch,
+    devices)`, resolved now, not inside the trace: pass the per-call batch for the
+    fastest form on GPUs). Same results as `evaluate` for the same params and keys."""
+    if not isinstance(config, Config):
+        raise TypeError(f"config must be mjxswarm.Config, got {type(config).__name__}")
+    plan = plan_for(config, batch, devices) if plan is None else plan
+    return jax.jit(functools.partial(_planned_metrics, config, plan))
+
+
+def rollouts(config: Config, params: Params, keys: jax.Array,
+             plan: Plan | None = None) -> Rollout:
+    """Full trajectories of B runs: params (B,), keys (B, 2). A `Rollout` whose every
+    field has a leading (B,) axis (trajectory: (B, T, ...)); metrics JAX arrays (B,).
+    Jittable (config and plan static). Memory: B x config.n_steps steps of StepInfo."""
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
+    b = params.batch_size
+    if b is None:
+        raise ValueError("rollouts needs a batched Params (leading axis B); for one run use "
+                         "rollout")
+    if keys.shape[0] != b:
+        raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
+    plan = plan_for(config, b) if plan is None else plan
+    with execution.active(plan):
+        initial, final, traj = jax.vmap(lambda p, k: _trajectory(config, p, k))(params, keys)
+        m = metrics.run_metrics(config, final)
+    return Rollout(initial, final, traj, m)
+
+
+def compile_evaluate(config: Config, batch: int, devices: int | None = None,
+                     plan: Plan | None = None) -> Any:
     """Compile `evaluate` for batches of `batch` runs ahead of the first call (the jit
     cache is shared, so the next `evaluate` of that size does not compile again).
     Returns the compiled executable's `memory_analysis()` (per device; None where the
@@ -391,8 +444,10 @@ def compile_evaluate(config: Config, batch: int, devices: int | None = None) -> 
         raise ValueError(f"batch={batch!r} is out of range: allowed an integer >= 1")
     params = Params.stack([Params()] * int(batch))
     keys = jax.vmap(lambda r: run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
-    params, keys = _place(params, keys, _n_devices(devices))
-    compiled = _evaluate.lower(config, params, keys).compile()
+    n_dev = _n_devices(devices)
+    params, keys = _place(params, keys, n_dev)
+    plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
+    compiled = _evaluate_planned.lower(config, plan, params, keys).compile()
     try:
         return compiled.memory_analysis()
     except Exception:  # not every backend implements it
@@ -403,7 +458,8 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
                   seed: int = 0, *, settings: np.ndarray | None = None,
                   labels: Sequence[str] | None = None, batch: int | None = None,
                   devices: int | None = None,
-                  progress: Callable[[int], Any] | None = None) -> pd.DataFrame:
+                  progress: Callable[[int], Any] | None = None,
+                  plan: Plan | None = None) -> pd.DataFrame:
     """The episodes named by (setting, run) pairs, one row each, in `simulate`'s columns.
 
     params: a batch of S settings; setting (N,): each row's index into it; run (N,): each
@@ -413,7 +469,8 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     callers with varying sizes reuse one compiled program; default one call of N. A run's
     result depends only on (seed, its setting's id, its run number) and its parameters.
     progress: called with the number of episodes finished after each call (e.g. a tqdm
-    bar's update).
+    bar's update). plan: the execution plan of every call (default `plan_for` each call's
+    batch and devices).
     """
     if not isinstance(params, Params):
         raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
@@ -445,10 +502,10 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
         jnp.asarray(ids[setting], jnp.uint32), jnp.asarray(run, jnp.uint32))
     parts = []
     if config.chain_runs:
-        parts.append(_chained_rows(config, params, setting, run, ids, seed))
+        parts.append(_chained_rows(config, params, setting, run, ids, seed, plan))
     for start in range(0, n if not config.chain_runs else 0, size):
         take = np.minimum(np.arange(start, start + size), n - 1)   # pad the last call
-        out = evaluate(config, flat[take], keys[take], devices=devices)
+        out = evaluate(config, flat[take], keys[take], devices=devices, plan=plan)
         parts.append({k: v[: min(size, n - start)] for k, v in out.items()})
         if progress is not None:
             progress(min(size, n - start))
@@ -464,7 +521,7 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     return pd.DataFrame(table)
 
 
-def _chained_rows(config, params, setting, run, ids, seed) -> dict:
+def _chained_rows(config, params, setting, run, ids, seed, plan=None) -> dict:
     """Metrics of the (setting, run) rows with chained runs: each needed setting's runs
     0 .. max(run) in sequence (one call), so a row still depends only on (seed, its
     setting's id, its run number) and its parameters, whatever rows are asked with it."""
@@ -472,16 +529,16 @@ def _chained_rows(config, params, setting, run, ids, seed) -> dict:
     k = int(run.max()) + 1
     keys = jax.vmap(lambda si: jax.vmap(lambda ri: run_key(seed, si, ri))(
         jnp.arange(k, dtype=jnp.uint32)))(jnp.asarray(ids[needed], jnp.uint32))
-    out = _evaluate_chained(config, params[needed], keys)
+    plan = plan_for(config, len(needed)) if plan is None else plan
+    out = _evaluate_chained(config, plan, params[needed], keys)
     row = np.searchsorted(needed, setting)
     return {m: np.asarray(out[m])[row, run] for m in metrics.metric_names(config)}
 
 
 def _calls_fit(config: Config, n_dev: int) -> int:
     """Most runs per call within the device memory budget (the sweep's, see
-    `sweep.memory_budget`), a multiple of n_dev; ValueError when not even one arena per
+    `budget.memory_budget`), a multiple of n_dev; ValueError when not even one arena per
     device fits. Results do not depend on how runs are split into calls."""
-    from .sweep import memory_budget, per_arena_bytes
     per_arena = per_arena_bytes(config)
     budget = memory_budget(jax.local_devices()[0].platform)
     if per_arena > budget:
@@ -493,14 +550,42 @@ def _calls_fit(config: Config, n_dev: int) -> int:
     return max(1, budget // per_arena) * n_dev
 
 
-def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
+def _as_params(params: Any, labels: Sequence[str] | None):
+    """params given as Params, a Preset, a preset name, or a list of Presets / names:
+    (Params, labels), the labels defaulting to the presets' names."""
+    if isinstance(params, Params):
+        return params, labels
+    items = [params] if isinstance(params, (str, presets.Preset)) else params
+    if not isinstance(items, (list, tuple)) or not items:
+        raise TypeError("params must be mjxswarm.Params, a Preset, a preset name or a "
+                        f"non-empty list of those, got {type(params).__name__}")
+    chosen = []
+    for item in items:
+        if isinstance(item, str):
+            item = presets.get(item)
+        elif isinstance(item, Params):
+            item = presets.Preset("", "", item, None)
+        elif not isinstance(item, presets.Preset):
+            raise TypeError(f"params holds {item!r}: allowed Params, a Preset or a preset "
+                            f"name ({', '.join(presets.PRESETS)})")
+        chosen.append(item)
+    names = [p.name for p in chosen]
+    if labels is None and all(names):
+        labels = names
+    return Params.stack([p.params for p in chosen]), labels
+
+
+def simulate(config: Config, params: Any, runs: int = 40, seed: int = 0, *,
              settings: Sequence[int] | np.ndarray | None = None, first_run: int = 0,
              labels: Sequence[str] | None = None, batch: int | None = None,
              devices: int | None = None,
-             progress: Callable[[int], Any] | None = None) -> pd.DataFrame:
+             progress: Callable[[int], Any] | None = None,
+             plan: Plan | None = None) -> pd.DataFrame:
     """Run `runs` episodes of every setting in one compiled, batched call.
 
-    params: one setting or a batch (S,). settings: the global index of each setting (for
+    params: one setting or a batch (S,), or a Preset, a preset name (e.g. "fig3a") or a
+    list of those (labelled by their names unless labels are given). plan: the
+    execution plan, as in `simulate_runs`. settings: the global index of each setting (for
     keys; default 0..S-1), so a setting's runs do not depend on how a sweep is split;
     runs are numbered first_run .. first_run+runs-1. labels: optional name per setting.
     batch, progress: as in `simulate_runs` (calls of a fixed size, default one call or calls
@@ -509,8 +594,7 @@ def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
     run): setting, label, run, seed, every Params field and every metric
     (`metrics.metric_names`).
     """
-    if not isinstance(params, Params):
-        raise TypeError(f"params must be mjxswarm.Params, got {type(params).__name__}")
+    params, labels = _as_params(params, labels)
     if not isinstance(runs, (int, np.integer)) or isinstance(runs, bool) or runs < 1:
         raise ValueError(f"runs={runs!r} is out of range: allowed an integer >= 1")
     first_run = check_id("first_run", first_run)
@@ -527,4 +611,4 @@ def simulate(config: Config, params: Params, runs: int = 40, seed: int = 0, *,
     return simulate_runs(config, batched, np.repeat(np.arange(s), runs),
                          np.tile(np.arange(first_run, first_run + runs), s), seed,
                          settings=settings, labels=labels, batch=batch, devices=devices,
-                         progress=progress)
+                         progress=progress, plan=plan)

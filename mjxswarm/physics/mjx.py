@@ -24,69 +24,27 @@ control step and restarts from zero at the next.
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import string
 from importlib import resources
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from .. import _gl
 from ..config import Config
-from ..controller import twist
+from ..execution import Tuning
+from .kinematics import twist
 
 ROBOT_MASS = 0.15       # kg, e-puck (issue 4: "about 0.15 kg")
 WALL_HEIGHT = 0.08      # m: taller than the highest point row 18 reaches (~0.067 m)
 PARK = 10.0             # m: where unused event bodies wait, far outside the arena
 
 
-@dataclasses.dataclass(frozen=True)
-class Tuning:
-    """Solver and model choices of the MJX backend (defaults measured in docs/mjx.md).
-
-    iterations, ls_iterations: Newton solver and line-search iteration caps.
-    warmstart: start each substep's solver from the previous substep's accelerations.
-    collision: "sphere" (sphere proxies at mid-height, exact for upright bodies) or
-        "cylinder" (cylinder geoms, MJX's SDF cylinder-cylinder; slower, for comparison).
-    solref, solimp: contact softness (MuJoCo units: time constant s, damping ratio;
-        impedance dmin, dmax, width m).
-    unroll: unroll factor of the substep scan (compile time vs run time).
-    events: include the event mocap bodies in the physics model (they never collide;
-        False drops them from physics, the renderer always has them).
-    integrator: "Euler" (semi-implicit; the servo gain is dead-beat for it) or
-        "implicitfast" (for comparison: its implicit servo only halves the velocity
-        error per substep at this gain).
-    eulerdamp: Euler's implicit joint damping (there is no joint damping: off).
-    """
-
-    iterations: int = 1
-    ls_iterations: int = 1
-    warmstart: bool = True
-    collision: str = "sphere"
-    solref: tuple = (0.016, 1.0)
-    solimp: tuple = (0.95, 0.99, 0.001)
-    unroll: int = 1
-    events: bool = False
-    integrator: str = "Euler"
-    eulerdamp: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("iterations", "ls_iterations", "unroll"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}={v!r} is out of range: allowed an integer >= 1")
-        if self.integrator not in ("Euler", "implicitfast"):
-            raise ValueError(f"integrator={self.integrator!r} is out of range: allowed "
-                             "'Euler' or 'implicitfast'")
-        if self.collision not in ("sphere", "cylinder"):
-            raise ValueError(f"collision={self.collision!r} is out of range: allowed "
-                             "'sphere' or 'cylinder'")
-
-
+# the solver settings live with the other execution choices (execution.py)
 TUNING = Tuning()
 
 
@@ -176,7 +134,7 @@ def _data0(config: Config, tuning: Tuning = TUNING):
         return mjx.make_data(mjx_model(config, tuning))
 
 
-def init(config: Config, pose, tuning: Tuning = TUNING) -> MjxPhysics:
+def init(config: Config, pose: jax.Array, tuning: Tuning = TUNING) -> MjxPhysics:
     """Physics state at rest for robot poses (R, 3): x, y (m), heading (rad)."""
     pose = jnp.asarray(pose, jnp.float32)
     if pose.shape != (config.n_robots, 3):
@@ -190,7 +148,8 @@ def _wrap(qpos):
     return qpos.at[2::3].set((yaw + jnp.pi) % (2 * jnp.pi) - jnp.pi)
 
 
-def step(config: Config, physics: MjxPhysics, wheels, tuning: Tuning = TUNING):
+def step(config: Config, physics: MjxPhysics, wheels: jax.Array,
+         tuning: Tuning = TUNING) -> tuple[Any, jax.Array]:
     """One control step of `config.dt` in `config.mjx_substeps` mjx.step calls.
 
     wheels (R, 2) left, right in e-puck steps/s. Returns (MjxPhysics, pose (R, 3)).
