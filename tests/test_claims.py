@@ -147,6 +147,10 @@ def test_claims_cli_on_the_paper_sweep(tmp_path):
     assert (tmp_path / "claims" / "claims.md").read_text().count("\n|") > len(claims.CLAIMS)
 
 
+# docs/fidelity.md "The shipped models on held-out seeds": Config.calibrated() on seed 3
+CALIBRATED_SEED3_AGREE, CALIBRATED_SEED3_SAME = 14, 26
+
+
 @pytest.mark.slow
 def test_claims_of_the_calibrated_model_on_a_held_out_seed(tmp_path):
     """The shipped calibrated model (Config.calibrated()) on seed 3, which the calibration
