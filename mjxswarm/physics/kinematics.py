@@ -5,7 +5,7 @@ import math
 
 import jax
 
-from ..config import Config
+from ..config import Config, Params
 
 
 def twist(config: Config, wheels: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -16,7 +16,7 @@ def twist(config: Config, wheels: jax.Array) -> tuple[jax.Array, jax.Array]:
     return v, omega
 
 
-def slip(config: Config, params, wheels: jax.Array, key: jax.Array) -> jax.Array:
+def slip(config: Config, params: Params, wheels: jax.Array, key: jax.Array) -> jax.Array:
     """The wheel speeds the ground takes, (R, 2) steps/s: with Config.wheel_noise = "slip"
     each wheel's commanded speed times U(1 - s, 1 + s), s = params.wheel_slip, drawn anew
     every step (Webots' kinematic mode, DifferentialWheels.slipNoise); else unchanged."""
