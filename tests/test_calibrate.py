@@ -63,3 +63,50 @@ def test_fidelity_loss_validates_and_ranks_candidates_by_their_distance_to_the_o
     assert loss.shape == (2,) and np.all((loss >= 0) & (loss <= 4.0))
     assert det["means"][claims.NT][1, 0] == 0.0 and det["means"][claims.NT][0, 0] > 0
     assert loss[1] == 4.0 and loss[0] < loss[1]
+
+
+TINY = """model = "reference"
+config = { wheel_noise = "slip", horizon_s = 6.4 }
+seed = 1
+runs = 3
+[search]
+wheel_slip = [0.0, 0.25]
+[[choices]]
+name = "pubvar56_min_range"
+param = "saturation"
+values = [25.0, 277.777]
+labels = ["9c", "9d"]
+[pso]
+particles = 2
+iterations = 1
+final_candidates = 0
+"""
+
+
+def test_cli_refuses_to_replace_a_calibration(tmp_path):
+    import subprocess
+    import sys
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "calibration.json").write_text("{}")
+    r = subprocess.run([sys.executable, "-m", "mjxswarm.calibrate", str(f), "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "--overwrite" in r.stderr
+    assert (tmp_path / "out" / "calibration.json").read_text() == "{}"
+
+
+@pytest.mark.slow
+def test_cli_calibrates_a_tiny_file_and_writes_its_outputs(tmp_path):
+    import json
+    import subprocess
+    import sys
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    r = subprocess.run([sys.executable, "-m", "mjxswarm.calibrate", str(f), "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr
+    assert "[PSO] over wheel_slip" in r.stdout and "settings agree" in r.stdout
+    res = json.loads((tmp_path / "out" / "calibration.json").read_text())["result"]
+    assert 0.0 <= res["values"]["wheel_slip"] <= 0.25 and res["choices"][0]["chosen"] in (25.0, 277.777)
+    assert (tmp_path / "out" / "calibration.md").exists() and (tmp_path / "out" / "manifest.json").exists()
