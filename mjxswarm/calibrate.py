@@ -300,7 +300,7 @@ def format_markdown(result: Mapping, spec: Mapping, seed: int, runs: int) -> str
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from . import io
+    from . import compile_cache, io
     from .files import sweeps_dir
     p = argparse.ArgumentParser(prog="python -m mjxswarm.calibrate", description=__doc__.split("\n\n")[0])
     p.add_argument("file", nargs="?", help="calibration file (default sweeps/pso_calibrate.toml)")
@@ -308,7 +308,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, help="seed of the calibration runs (default: the file's)")
     p.add_argument("--runs", type=int, help="runs per setting (default: the file's)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing calibration.json")
+    compile_cache.add_flag(p)
     a = p.parse_args(argv)
+    compile_cache.from_args(a)
     try:
         path = Path(a.file) if a.file else sweeps_dir() / "pso_calibrate.toml"
         spec = load_file(path)

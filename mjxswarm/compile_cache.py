@@ -1,7 +1,7 @@
 """JAX's persistent compilation cache for the command-line tools.
 
-`python -m mjxswarm.sweep` and `python -m mjxswarm.pso` turn it on (pass
-`--no-compile-cache` to skip it): compiled programs are written to a user cache folder
+`python -m mjxswarm.sweep`, `mjxswarm.pso`, `mjxswarm.calibrate` and `mjxswarm.fidelity`
+turn it on (pass `--no-compile-cache` to skip it): compiled programs are written to a user cache folder
 and a later process that compiles the same program (same code, shapes, JAX version and
 device) loads it instead of compiling again. The folder is, first found:
 `$MJXSWARM_CACHE_DIR`, `$XDG_CACHE_HOME/mjxswarm/jax`, `~/.cache/mjxswarm/jax`.
@@ -10,6 +10,7 @@ alone: call `enable()` to use the cache there too.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import pathlib
 
@@ -41,3 +42,16 @@ def enable(path: str | os.PathLike | None = None) -> pathlib.Path | None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return folder
+
+
+def add_flag(parser: argparse.ArgumentParser) -> None:
+    """Adds the command-line tools' `--no-compile-cache` flag to `parser`."""
+    parser.add_argument("--no-compile-cache", action="store_true",
+                        help="do not use JAX's persistent compilation cache (default: on, in "
+                             "$MJXSWARM_CACHE_DIR or ~/.cache/mjxswarm/jax; docs/performance.md)")
+
+
+def from_args(args: argparse.Namespace) -> pathlib.Path | None:
+    """Turns the cache on unless `args.no_compile_cache` (parsed from `add_flag`'s flag);
+    returns the folder, or None when it is off."""
+    return None if args.no_compile_cache else enable()

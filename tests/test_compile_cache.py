@@ -60,3 +60,22 @@ def test_sweep_cli_flag_skips_the_cache(tmp_path):
     # another folder: a finished one is replaced only with --overwrite
     subprocess.run(args + [str(tmp_path / "out2")], env=env, check=True, capture_output=True)
     assert any((tmp_path / "cache").iterdir())
+
+
+@pytest.mark.parametrize("module", ["mjxswarm.sweep.__main__", "mjxswarm.pso.__main__",
+                                    "mjxswarm.calibrate", "mjxswarm.fidelity"])
+def test_every_cli_offers_the_flag(module, capsys):
+    import importlib
+    with pytest.raises(SystemExit) as e:
+        importlib.import_module(module).main(["--help"])
+    assert e.value.code == 0
+    assert "--no-compile-cache" in capsys.readouterr().out
+
+
+def test_flag_off_leaves_the_folder_alone(monkeypatch, tmp_path):
+    import argparse
+    monkeypatch.setenv("MJXSWARM_CACHE_DIR", str(tmp_path / "c"))
+    parser = argparse.ArgumentParser()
+    compile_cache.add_flag(parser)
+    assert compile_cache.from_args(parser.parse_args(["--no-compile-cache"])) is None
+    assert not (tmp_path / "c").exists()

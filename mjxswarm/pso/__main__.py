@@ -26,6 +26,7 @@ def resolve_file(name: str) -> Path:
 
 
 def main(argv=None) -> int:
+    from .. import compile_cache
     parser = argparse.ArgumentParser(
         prog="python -m mjxswarm.pso",
         description="Noise-resistant particle swarm tuning of the allocation strategy's "
@@ -50,18 +51,14 @@ def main(argv=None) -> int:
                         help="no episode animation in report.html (saves one compile)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar and no summary table")
-    parser.add_argument("--no-compile-cache", action="store_true",
-                        help="do not use JAX's persistent compilation cache (default: on, in "
-                             "$MJXSWARM_CACHE_DIR or ~/.cache/mjxswarm/jax; docs/performance.md)")
+    compile_cache.add_flag(parser)
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the results of a finished run in OUT/<name>/ (refused "
                              "without it)")
     from .. import io as mio
     mio.one_line_parser_error(parser)
     args = parser.parse_args(argv)
-    if not args.no_compile_cache:
-        from .. import compile_cache
-        compile_cache.enable()
+    compile_cache.from_args(args)
 
     from ..plots import parse_formats
     from ..spec import SpecError

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Sequence
 
 
+from .. import compile_cache
 from .. import io as mio
 from ..spec import SpecError
 
@@ -94,9 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-gif", action="store_true",
                    help="no episode animation in report.html (saves one compile)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, table or messages")
-    p.add_argument("--no-compile-cache", action="store_true",
-                   help="do not use JAX's persistent compilation cache (default: on, in "
-                        "$MJXSWARM_CACHE_DIR or ~/.cache/mjxswarm/jax; docs/performance.md)")
+    compile_cache.add_flag(p)
     return p
 
 
@@ -104,9 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     mio.one_line_parser_error(parser)
     args = parser.parse_args(argv)
-    if not args.no_compile_cache:
-        from .. import compile_cache
-        compile_cache.enable()
+    compile_cache.from_args(args)
     try:
         path = resolve_file(args.file)
         sweep = load(path, runs=args.runs, seed=args.seed, backend=args.backend)
