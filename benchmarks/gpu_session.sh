@@ -8,6 +8,7 @@
 #
 # PREV: an export of the revision to time against (git archive REV mjxswarm | tar -x -C DIR),
 #       for the same-call comparison every change to traced code needs (default: none).
+# EXTRA: more trees for the comparison, "NAME=DIR NAME=DIR" (e.g. branches not yet merged).
 # STAGES: which stages, in order (default: all of them):
 #   compare   benchmarks/gpu_compare.py PREV vs this tree at 65,536 and 1,024 arenas (issue 14)
 #   gputests  pytest -m gpu tests/test_gpu.py (the kernel bit for bit, the speed floor)
@@ -30,7 +31,7 @@ git rev-parse --short HEAD 2>/dev/null | tee "$OUT/revision.txt" || true
 
 if stage compare; then
   say "compare at 65,536 and 1,024 arenas"
-  trees="main=$PWD"; [ -n "${PREV:-}" ] && trees="prev=$PREV $trees"
+  trees="main=$PWD ${EXTRA:-}"; [ -n "${PREV:-}" ] && trees="prev=$PREV $trees"
   timeout "$(left)" python benchmarks/gpu_compare.py --batch 65536 --repeats 3 \
     --json "$OUT/compare_65536.json" $trees 2>&1 | tail -5 | tee "$OUT/compare_65536.txt"
   timeout "$(left)" python benchmarks/gpu_compare.py --batch 1024 --repeats 3 \
