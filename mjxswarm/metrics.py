@@ -19,6 +19,16 @@ OVERFLOW = "neighbour_overflow"
 PAPER_METRICS = ("tasks_per_min", "one_minus_d_per_n")
 
 
+# The per-robot counts as arrays, as the traced programs return them (`run_metrics`,
+# `evaluate_fn`): tasks credited to each robot (..., R) and of those each colour's
+# (..., R, C). `columns` expands them into the table columns robot_tasks_<i> and
+# robot_tasks_<i>_<colour> (one column per robot would make the program, and its compile
+# time, grow with the robot count).
+PER_ROBOT = "robot_tasks"
+PER_ROBOT_COLOUR = "robot_tasks_by_colour"
+ARRAYS = (PER_ROBOT, PER_ROBOT_COLOUR)
+
+
 def metric_names(config: Config) -> tuple[str, ...]:
     """Column names of `simulate`'s metrics: METRICS, robot_tasks_<i> (tasks credited to
     robot i) and robot_tasks_<i>_<colour> (of those, the ones of each colour)."""
@@ -26,6 +36,24 @@ def metric_names(config: Config) -> tuple[str, ...]:
     per_colour = tuple(f"robot_tasks_{i}_{COLOURS[c]}" for i in range(config.n_robots)
                        for c in range(config.n_colours))
     return METRICS + per_robot + per_colour
+
+
+def columns(config: Config, out: dict) -> dict:
+    """The table columns of `run_metrics` / `evaluate_fn` output `out`: every name of
+    `metric_names(config)` (the per-robot ones sliced from the arrays PER_ROBOT and
+    PER_ROBOT_COLOUR), then neighbour_overflow where `out` has it, each with `out`'s
+    leading axes. Works on numpy arrays (the host side of `evaluate` and `simulate`) and
+    on JAX arrays (inside a user's jit: one slice per column)."""
+    table = {k: out[k] for k in METRICS}
+    per_robot, per_colour = out[PER_ROBOT], out[PER_ROBOT_COLOUR]
+    for i in range(config.n_robots):
+        table[f"robot_tasks_{i}"] = per_robot[..., i]
+    for i in range(config.n_robots):
+        for c in range(config.n_colours):
+            table[f"robot_tasks_{i}_{COLOURS[c]}"] = per_colour[..., i, c]
+    if OVERFLOW in out:
+        table[OVERFLOW] = out[OVERFLOW]
+    return table
 
 
 def specialisation_index(counts: jax.Array) -> jax.Array:
@@ -69,7 +97,10 @@ def run_metrics(config: Config, state: SimState) -> dict:
     """Metrics of one run (or a batch, leading axes kept) from its final SimState.
 
     N = 0 counts as N = 1 in d/N (DESIGN.md), so a run that processes nothing scores
-    1 - d rather than dividing by zero.
+    1 - d rather than dividing by zero. Returns METRICS (each with the state's leading
+    axes), neighbour_overflow on the grid path, and the per-robot counts as two arrays,
+    PER_ROBOT (..., R) and PER_ROBOT_COLOUR (..., R, C): `columns` expands them into
+    the table's robot_tasks_<i> and robot_tasks_<i>_<colour>.
     """
     n = state.completed
     minutes = state.t * config.dt / 60.0
@@ -92,9 +123,6 @@ def run_metrics(config: Config, state: SimState) -> dict:
     }
     if state.overflow is not None:   # Plan.neighbours = "grid": entries dropped (neighbours.py)
         out[OVERFLOW] = state.overflow
-    for i in range(config.n_robots):
-        out[f"robot_tasks_{i}"] = per_robot[..., i]
-    for i in range(config.n_robots):
-        for c in range(config.n_colours):
-            out[f"robot_tasks_{i}_{COLOURS[c]}"] = state.tasks[..., i, c]
+    out[PER_ROBOT] = per_robot
+    out[PER_ROBOT_COLOUR] = state.tasks
     return out

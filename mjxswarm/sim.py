@@ -352,7 +352,8 @@ def rollout(config: Config, params: Params, key: jax.Array, plan: Plan | None = 
             "(final states only)")
     plan = plan_for(config, 1) if plan is None else plan
     initial, final, traj = _rollout(config, plan, params, key)
-    m = {k: np.asarray(v).item() for k, v in metrics.run_metrics(config, final).items()}
+    m = {k: np.asarray(v).item() for k, v in
+         metrics.columns(config, jax.device_get(metrics.run_metrics(config, final))).items()}
     return Rollout(initial, final, traj, m)
 
 
@@ -521,22 +522,20 @@ def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | Non
         out = _evaluate_planned(config, plan, params, keys)
     else:
         out = _segmented_metrics(config, plan, params, keys, lengths, on_segment)
-    return {k: np.asarray(out[k])[:b] for k in _names(config, out)}
-
-
-def _names(config: Config, out: dict) -> tuple[str, ...]:
-    """The metric columns of `out`: metric_names, and neighbour_overflow on the grid path."""
-    names = metrics.metric_names(config)
-    return names + ((metrics.OVERFLOW,) if metrics.OVERFLOW in out else ())
+    return metrics.columns(config, {k: np.asarray(v)[:b] for k, v in out.items()})
 
 
 def evaluate_fn(config: Config, plan: Plan | None = None, *, batch: int = 1,
                 devices: int = 1) -> Callable[[Params, jax.Array], dict]:
     """A jitted function (params (B,), keys (B, 2)) -> {metric: JAX array (B,)}, the
     metrics of B runs, usable inside a user's `jit`, `vmap` or `scan` (e.g. an objective
-    built from the metrics). plan: the execution plan (default `plan_for(config, batch,
-    devices)`, resolved now, not inside the trace: pass the per-call batch for the
-    fastest form on GPUs). Same results as `evaluate` for the same params and keys."""
+    built from the metrics). The per-robot counts come as two arrays, "robot_tasks"
+    (B, R) and "robot_tasks_by_colour" (B, R, C), not as the table's robot_tasks_<i>
+    columns (so the program does not grow with the robot count): `metrics.columns(config,
+    out)` gives those columns, as `evaluate` returns them. plan: the execution plan
+    (default `plan_for(config, batch, devices)`, resolved now, not inside the trace: pass
+    the per-call batch for the fastest form on GPUs). Same results as `evaluate` for the
+    same params and keys."""
     if not isinstance(config, Config):
         raise TypeError(f"config must be mjxswarm.Config, got {type(config).__name__}")
     plan = plan_for(config, batch, devices) if plan is None else plan
@@ -559,7 +558,7 @@ def rollouts(config: Config, params: Params, keys: jax.Array,
     plan = plan_for(config, b) if plan is None else plan
     with execution.active(plan):
         initial, final, traj = jax.vmap(lambda p, k: _trajectory(config, p, k))(params, keys)
-        m = metrics.run_metrics(config, final)
+        m = metrics.columns(config, metrics.run_metrics(config, final))
     return Rollout(initial, final, traj, m)
 
 
@@ -703,7 +702,7 @@ def _chained_rows(config, params, setting, run, ids, seed, plan=None, progress=N
         out = _chained_run_by_run(config, plan, params[needed], keys,
                                   lambda r: rows_of_run[r] and progress(int(rows_of_run[r])))
     row = np.searchsorted(needed, setting)
-    return {m: np.asarray(out[m])[row, run] for m in _names(config, out)}
+    return metrics.columns(config, {m: np.asarray(v)[row, run] for m, v in out.items()})
 
 
 def _calls_fit(config: Config, n_dev: int) -> int:

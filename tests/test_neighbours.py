@@ -258,3 +258,22 @@ def test_camera_kernel_refuses_a_bounded_view():
             sensing.all_stimuli(CONFIG, pose[0], ev[0], colour[0])
     assert mx.plan_for(CONFIG, 65536, platform="gpu").camera == "xla"
     assert mx.plan_for(CONFIG.replace(camera_range=math.inf), 65536, platform="gpu").camera == "kernel"
+
+
+def test_program_outputs_do_not_grow_with_the_robot_count():
+    """evaluate_fn returns the per-robot counts as two arrays (one output per robot made
+    the program, and its compile, grow with n); metrics.columns gives the table's columns."""
+    from mjxswarm import metrics
+    outs = {}
+    for n in (5, 50):
+        config = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5),
+                           camera_range=1.0, horizon_s=0.128)
+        params = mx.Params.stack([mx.Params()] * 2)
+        keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(2, dtype=jnp.uint32))
+        outs[n] = jax.eval_shape(mx.evaluate_fn(config, batch=2), params, keys)
+        assert outs[n]["robot_tasks"].shape == (2, n)
+        assert outs[n]["robot_tasks_by_colour"].shape == (2, n, config.n_colours)
+        cols = metrics.columns(config, {k: np.zeros(v.shape, v.dtype) for k, v in outs[n].items()})
+        assert list(cols) == list(metrics.metric_names(config)) + (
+            [metrics.OVERFLOW] if n == 50 else [])
+    assert set(outs[50]) - set(outs[5]) == {metrics.OVERFLOW}   # the grid's count only
