@@ -11,7 +11,8 @@ the first row is the paper's 5-robot config with the exact camera for reference.
     python benchmarks/bench_scaling.py --gpu           # one GPU: 5, 50, 500, 2000 robots, <= ~3 min
 
 Writes a JSON of the rows (--out) and prints a markdown table. Times: compile = lower +
-compile of `evaluate_fn`; run = the best of --repeats calls of the compiled program.
+compile of `evaluate_fn` (wall, and this process's CPU seconds: compile_cpu_s); run = the
+best of --repeats calls of the compiled program.
 """
 from __future__ import annotations
 
@@ -45,9 +46,12 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
     params = mx.Params.stack([presets.get(setting).params] * batch)
     keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
     f = mx.evaluate_fn(config, plan, batch=batch)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     compiled = f.lower(params, keys).compile()
     compile_s = time.perf_counter() - t0
+    # this process's CPU seconds: on a shared machine less load-sensitive than wall time
+    # (XLA's CPU compile is mostly one thread)
+    compile_cpu_s = time.process_time() - c0
     best = math.inf
     out = None
     for _ in range(repeats):
@@ -57,7 +61,8 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
     steps = config.n_steps
     row = dict(robots=config.n_robots, events=config.n_events, arena_m=round(config.arena_size, 3),
                camera_range=config.camera_range, mode=mode, batch=batch, steps=steps,
-               compile_s=round(compile_s, 2), run_s=round(best, 4),
+               compile_s=round(compile_s, 2), compile_cpu_s=round(compile_cpu_s, 2),
+               run_s=round(best, 4),
                robot_steps_per_s=batch * config.n_robots * steps / best,
                tasks_per_robot=float(np.mean(out["tasks"])) / config.n_robots,
                overflow=float(np.mean(out["neighbour_overflow"])) if "neighbour_overflow" in out
@@ -130,11 +135,12 @@ def main(argv=None) -> None:
         os.replace(tmp, a.out)
     print(f"\n{meta}\n")
     base = rows[0]["robot_steps_per_s"]
-    print("| robots | arena (m) | path | batch | compile (s) | robot-steps/s | vs 5-robot exact | overflow/run |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| robots | arena (m) | path | batch | compile (s) | compile CPU (s) | robot-steps/s | vs 5-robot exact | overflow/run |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["robots"], r["mode"] != "all_pairs" or not r.get("note"))):
         path = r["mode"] + (" (exact camera)" if r.get("note") else "")
         print(f"| {r['robots']} | {r['arena_m']} | {path} | {r['batch']} | {r['compile_s']} | "
+              f"{r.get('compile_cpu_s', float('nan'))} | "
               f"{r['robot_steps_per_s']:.3g} | {r['robot_steps_per_s'] / base:.2f} | {r['overflow']:g} |")
 
 

@@ -152,3 +152,36 @@ def test_backends_agree_full():
     table = agreement(MJX, runs=40, seed=0)
     print(table.to_string())
     assert np.all(np.abs(table.z) < 2.0), table.to_string()
+
+
+def test_large_swarm_model_caps_robot_pairs():
+    """Issue 17: the MJCF is generated for any robot count; from 8 robots MJX's broad
+    phase keeps the 3 n nearest robot pairs (`max_geom_pairs`), so the contact rows grow
+    as n, not n^2; the 5-robot model has no cap (its program is unchanged)."""
+    from mujoco.mjx._src.collision_driver import make_condim
+    small = P.mj_model(Config(), P.TUNING, False)
+    assert "max_geom_pairs" not in P.mjcf(Config()) and len(make_condim(small)) == 10 + 5 * 4
+    n = 50
+    c = Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5))
+    m = P.mj_model(c, P.TUNING, False)
+    assert (m.nq, m.nu) == (3 * n, 3 * n)
+    assert P.max_geom_pairs(n) == 3 * n and 'name="max_geom_pairs" data="150"' in P.mjcf(c)
+    assert len(make_condim(m)) == 3 * n + 4 * n       # robot pairs + robot-wall pairs
+    assert P.mjx_model(c).nmocap == 0
+
+
+@pytest.mark.slow   # MJX at 50 robots: ~10 min on the 2-core CPU
+def test_backends_agree_at_fifty_robots():
+    """The backend agreement at 50 robots (constant density, camera_range 1 m, the planar
+    backend on the neighbour grid, MJX with its capped broad phase): 8 runs of 20 s of
+    fig3a and fig9a; every mean within 2.5 combined standard errors (as the 5-robot
+    reduced check), tasks/min within 25 %."""
+    n = 50
+    c = MJX.replace(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5),
+                    camera_range=1.0, horizon_s=20.0)
+    table = agreement(c, names=("fig3a", "fig9a"), runs=8, seed=7)
+    print(table.to_string())
+    assert np.all(np.abs(table.z) < 2.5), table.to_string()
+    tpm = table[table.metric == "tasks_per_min"]
+    assert np.all(np.abs(tpm["diff"]) < 0.25 * tpm["planar"]), table.to_string()
+    assert np.all(tpm.planar > 0) and np.all(tpm.mjx > 0)

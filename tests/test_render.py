@@ -162,3 +162,23 @@ def test_render_command_line_writes_an_episode_gif(tmp_path, capsys):
     assert render.main(["fig9a", "--seconds", "1", "-o", str(tmp_path / "x.avi")]) == 2
     with pytest.raises(SystemExit):
         render.main(["fig99z"])
+
+
+def test_top_view_and_camera_of_a_large_swarm(gl):
+    """Issue 17: rendering takes large counts (the MJCF generated for 500 robots and 1000
+    events in a 16 m arena): every colour shows in the top view; a robot's camera renders."""
+    import math
+    n = 500
+    c = Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5), camera_range=1.0)
+    rng = np.random.default_rng(0)
+    half = c.arena_size / 2 - 0.05
+    state = SimpleNamespace(       # robots on a grid 0.7 m apart, events uniform
+        pose=np.stack(list(np.meshgrid(np.linspace(-half, half, 25), np.linspace(-half, half, 20)))
+                      + [np.zeros((20, 25))], -1).reshape(n, 3).astype(np.float32),
+        events_xy=rng.uniform(-half, half, (2 * n, 2)).astype(np.float32),
+        events_colour=rng.integers(0, 3, 2 * n).astype(np.int32))
+    img = render.top_view(c, state, size=400)
+    labels = render.pixel_labels(img)
+    for colour in range(c.n_colours):      # ~330 events of each colour, about a pixel each
+        assert np.sum(labels == colour) > 100, f"colour {colour}: {np.sum(labels == colour)} px"
+    assert render.camera_image(c, state, n - 1).shape == (c.camera_height, c.camera_width, 3)

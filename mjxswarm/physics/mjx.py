@@ -67,9 +67,26 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def max_geom_pairs(n_robots: int) -> int | None:
+    """MJX's broad-phase cap on the robot-robot collision pairs (the MJCF's custom numeric
+    `max_geom_pairs`), None where all pairs are fewer.
+
+    MJX tests every pair of colliding geoms: n (n - 1) / 2 robot spheres, each a row of
+    the dense constraint Jacobian whatever its distance. With the cap, MJX keeps the
+    3 n pairs of nearest spheres (their bounding-sphere distance, exact for spheres) and
+    drops the rest before the narrow phase. Equal discs that do not overlap touch at most
+    3 n - 6 others in all (a planar "penny graph"), so every pair in contact is kept
+    while robots overlap only by the soft contacts' fraction of a millimetre; the pairs
+    dropped are apart and carry no force. Walls (planes) are never culled. The 5-robot
+    model (10 pairs) has no cap."""
+    cap = 3 * n_robots
+    return cap if n_robots * (n_robots - 1) // 2 > cap else None
+
+
 def mjcf(config: Config, tuning: Tuning = TUNING, *, events: bool = True) -> str:
     """The MJCF text of one arena with `config.n_robots` robots and (when `events`)
-    `config.n_events` event mocap bodies, from the templates in `models/`."""
+    `config.n_events` event mocap bodies, from the templates in `models/`; with the
+    broad-phase cap `max_geom_pairs` from 8 robots (`max_geom_pairs(n)`)."""
     timestep = config.dt / config.mjx_substeps
     r, half_h = config.robot_radius, config.robot_height / 2
     izz = 0.5 * ROBOT_MASS * r**2                                   # solid cylinder
@@ -98,7 +115,7 @@ def mjcf(config: Config, tuning: Tuning = TUNING, *, events: bool = True) -> str
         f'    <velocity joint="yaw{i}" kv="{_fmt(izz / timestep)}"/>\n'
         for i in range(config.n_robots))
     half = config.arena_size / 2
-    return arena.substitute(
+    text = arena.substitute(
         timestep=_fmt(timestep), integrator=tuning.integrator,
         eulerdamp="enable" if tuning.eulerdamp else "disable", iterations=tuning.iterations, ls_iterations=tuning.ls_iterations,
         warmstart="enable" if tuning.warmstart else "disable",
@@ -106,6 +123,11 @@ def mjcf(config: Config, tuning: Tuning = TUNING, *, events: bool = True) -> str
         arena=_fmt(config.arena_size), half=_fmt(half), wall_half=_fmt(WALL_HEIGHT / 2),
         top_fovy=_fmt(config.arena_size + 0.04),
         robots=robots, events=evs, actuators=actuators)
+    cap = max_geom_pairs(config.n_robots)
+    if cap is not None:
+        custom = f'  <custom>\n    <numeric name="max_geom_pairs" data="{cap}"/>\n  </custom>\n'
+        text = text.replace("</mujoco>", custom + "</mujoco>")
+    return text
 
 
 @functools.lru_cache(maxsize=32)
