@@ -358,16 +358,20 @@ def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Ar
     seen, key = _camera.object_keys(config, circles, top, label, excluded)        # (R, K)
     first, last = _camera.span_pixels(config, circles, radius)
     useful = seen & (first <= last)          # covers at least one pixel of the row
-    # The useful objects moved to the front, in slot order (a prefix sum and a scatter:
-    # no sort, which XLA's CPU backend runs slowly); beyond `keep` they are dropped and
-    # counted.
+    # The useful objects moved to the front, in slot order (a prefix sum and one scatter
+    # of their slot numbers, then gathers: no sort, which XLA's CPU backend runs slowly,
+    # and one scatter, not one per field); beyond `keep` they are dropped and counted.
     keep = lay.camera_keep
+    k = ke + kr
     pos = jnp.cumsum(useful.astype(jnp.int32), axis=-1) - 1                      # (R, K)
     dest = jnp.where(useful & (pos < keep), pos, keep)
     rows = jnp.arange(r)[:, None]
+    slot = jnp.full((r, keep), k, jnp.int32).at[rows, dest].set(
+        jnp.broadcast_to(jnp.arange(k, dtype=jnp.int32), (r, k)), mode="drop")   # (R, keep)
 
     def compact(v, fill):
-        return jnp.full((r, keep), fill, v.dtype).at[rows, dest].set(v, mode="drop")
+        padded = jnp.concatenate([v, jnp.full((r, 1), fill, v.dtype)], axis=-1)  # slot k: empty
+        return jnp.take_along_axis(padded, slot, axis=-1)
     dropped = jnp.maximum(pos[:, -1] + 1 - keep, 0)                              # (R,)
     key = compact(key, _camera._NO_HIT)
     first, last = compact(first, 1), compact(last, 0)
