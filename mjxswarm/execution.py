@@ -17,6 +17,10 @@ platform's default plan is fixed, so a platform's results do not change.
     camera      "xla": the occluding camera as XLA ops; "kernel": one Pallas kernel for
                 the camera of every arena of the batch (camera_kernel.py; GPUs, one
                 device: the kernel has no sharding rule).
+    rng         "jax": the step's random draws through jax.random's threefry2x32 as it
+                lowers on the platform; "unrolled": the same draws (the same bits) with
+                the hash written out (prng.py; CPUs, where JAX lowers it as a rolled
+                loop).
     unroll      control steps per iteration of the episode's loop (4 for large batches on
                 GPUs: the loop's fixed cost spread over more steps; more compile time).
     mjx         the MJX backend's solver settings (a `Tuning`, also reachable as
@@ -51,6 +55,7 @@ if TYPE_CHECKING:
 REDUCTIONS = ("native", "chains")
 CAMERAS = ("xla", "kernel")
 NEIGHBOURS = ("all_pairs", "grid")
+RNGS = ("jax", "unrolled")
 # Smallest robot count per arena for which plan_for picks the neighbour grid (measured on
 # the 2-core CPU, benchmarks/bench_scaling.py, docs/performance.md "Swarm size").
 GRID_MIN_ROBOTS = 50
@@ -120,8 +125,11 @@ class Plan:
     cell_capacity: int = 0
     camera_candidates: int = 0
     comm_reach: float = 0.4
+    rng: str = "jax"
 
     def __post_init__(self) -> None:
+        if self.rng not in RNGS:
+            raise ValueError(f"Plan.rng={self.rng!r} is not allowed: one of {RNGS}")
         if self.neighbours not in NEIGHBOURS:
             raise ValueError(f"Plan.neighbours={self.neighbours!r} is not allowed: one of "
                              f"{NEIGHBOURS}")
@@ -170,6 +178,7 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
         and math.isinf(config.camera_range) else "xla",
         unroll=4 if gpu and large else 1,
         neighbours="grid" if config.n_robots >= GRID_MIN_ROBOTS else "all_pairs",
+        rng="unrolled" if platform == "cpu" else "jax",
     )
 
 

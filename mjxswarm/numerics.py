@@ -157,6 +157,26 @@ def exact_sum(x: jax.Array, axis: int = -1, resolution: float = 2.0 ** (-24)) ->
     return int_sum(q, axis).astype(jnp.float32) * resolution
 
 
+def materialise(*arrays):
+    """The arrays unchanged, but computed once, where the execution plan says
+    (`Plan.materialise`, CPUs). XLA's CPU compiler fuses an elementwise producer into
+    each of its consumers and redoes its arithmetic there, once per element of every
+    consumer (the robots' positions after the contact passes were recomputed for each
+    of the 10 x 4 x 5 (event, candidate, robot) entries of the respawn's test); a scatter
+    is never fused into its consumers (optimization_barrier is dropped before fusion on
+    CPU). On a GPU recomputing is cheaper than the scatter, so there it returns its
+    arguments as they are. Each array's leading axis is scattered onto (a copy: the
+    same bits)."""
+    if not execution.current().materialise:
+        return arrays if len(arrays) != 1 else arrays[0]
+    out = []
+    for a in arrays:
+        a = jnp.asarray(a)
+        index = jnp.arange(a.shape[0])
+        out.append(jnp.zeros_like(a).at[index].set(a, unique_indices=True))
+    return tuple(out) if len(out) != 1 else out[0]
+
+
 def take_or_zero(values: jax.Array, index: jax.Array) -> jax.Array:
     """values (R, C) at a per-row column index (R,): values[r, index[r]], 0 where the
     index is -1 (a robot with no chosen colour)."""

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from . import comms, controller, events, execution, metrics, neighbours, presets, sensing
+from . import comms, controller, events, execution, metrics, neighbours, numerics, presets, prng, sensing
 from .budget import memory_budget, per_arena_bytes
 from .config import PARAM_NAMES, Config, Params
 from .execution import Plan, plan_for
@@ -122,7 +122,7 @@ def sense(config: Config, params: Params, state: SimState,
         reception = neighbours.hear(config, params, state, near.radio)
     if config.ir_noise > 0:   # the run's stream folded with 2: no other draw moves
         ir = ir * (1.0 + config.ir_noise * jax.random.uniform(
-            jax.random.fold_in(state.key, 2), ir.shape, minval=-1.0, maxval=1.0))
+            jax.random.fold_in(prng.key(state.key), 2), ir.shape, minval=-1.0, maxval=1.0))
     if config.modulation is None:
         modulated = comms.modulate(config, params, stimulus, reception)
     else:   # a user's rule (Config.modulation)
@@ -172,7 +172,9 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
     """One 64 ms control step, the paper's control loop:
     sense -> decide -> act -> physics -> events -> finish and emit.
     Returns (new state, StepInfo)."""
-    key, k_choice, k_events = jax.random.split(state.key, 3)
+    # prng.key: the same draws, with the hash written out where the plan says (CPUs)
+    key, k_choice, k_events = jax.random.split(prng.key(state.key), 3)
+    key = prng.raw(key)
     plan = execution.current()
     near = None
     if plan.neighbours == "grid":
@@ -191,6 +193,9 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
         ground, wheel_speed = kinematics.drive(config, params, action.wheels, state.wheel_speed,
                                                jax.random.fold_in(k_choice, 1))
         motion = move(config, state, ground, near)
+        # computed once on CPUs (Plan.materialise): else the events' tests redo the arc and
+        # the contact passes for each of their (event, candidate, robot) entries
+        motion = motion._replace(pose=numerics.materialise(motion.pose))
         wheels = ground if ground.ndim == 2 else ground[-1]   # StepInfo: the last update's
     with jax.named_scope("events"):
         ev = events.process(config, params, k_events, motion.pose[:, :2], state.events_xy,
