@@ -7,6 +7,10 @@
                                                       time per simulated step
     python benchmarks/profile.py stages [BATCH]       wall time of each stage of one
                                                       control step, vmapped over a batch
+    python benchmarks/profile.py cpu [BATCH]          CPU: time of each stage inside the
+                                                      compiled episode loop (XLA's thunks
+                                                      from a jax.profiler trace, grouped by
+                                                      the step's named scopes)
 
 All use setting fig9a (public: every stage does work) and the default execution plan for
 the batch (`mjxswarm.plan_for`); --steps sets the episode length of hlo and trace.
@@ -104,6 +108,56 @@ def stages(batch: int, reps: int = 20) -> None:
                                                s.events_colour, s.events_work), st)
 
 
+STAGES = ("neighbours", "sense", "decide", "act", "physics", "events", "finish", "emit")
+
+
+def cpu(batch: int, steps: int, top: int = 0, out: str | None = None) -> dict:
+    """Per-stage time of the episode loop as it runs (not each stage compiled alone, which
+    fuses differently): one profiled call of `evaluate_fn`, every executed XLA thunk
+    (fusion, scatter, library call) attributed to the named scope of `sim.step` its
+    operations come from (HLO metadata op_name); time per control step. Thunks run on
+    XLA's thread pool, so the total is CPU time (both cores), not wall time."""
+    import re
+    import tempfile
+    cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    params, keys = _batch(batch)
+    compiled = mx.evaluate_fn(cfg, batch=batch).lower(params, keys).compile()
+    meta = {}
+    for line in compiled.as_text().split("\n"):
+        m = re.match(r"\s*(?:ROOT )?%([\w.\-]+) = .*?metadata=\{op_name=\"([^\"]*)\"", line)
+        if m:
+            meta[m.group(1)] = m.group(2)
+    jax.block_until_ready(compiled(params, keys))
+    t = time.perf_counter()
+    jax.block_until_ready(compiled(params, keys))
+    wall = time.perf_counter() - t
+    out = out or tempfile.mkdtemp(prefix="mjxswarm_cpu_trace_")
+    with jax.profiler.trace(out):
+        jax.block_until_ready(compiled(params, keys))
+    files = glob.glob(f"{out}/**/*.trace.json.gz", recursive=True)
+    by_stage, by_thunk = defaultdict(float), defaultdict(float)
+    for e in json.load(gzip.open(files[0]))["traceEvents"]:
+        name = e.get("name", "")
+        # leaf thunks only: a while/call thunk's time is that of the thunks it runs
+        if e.get("ph") != "X" or name not in meta or name.split(".")[0] in (
+                "while", "call", "conditional"):
+            continue
+        op = meta[name]
+        m = re.search(r"while/body/closed_call/(%s)\b" % "|".join(STAGES), op)
+        stage = m.group(1) if m else ("loop (other)" if "while/body" in op else "outside the loop")
+        by_stage[stage] += e["dur"]
+        by_thunk[(stage, name)] += e["dur"]
+    total = sum(by_stage.values())
+    print(f"batch {batch}, {steps} steps: {wall * 1e3 / steps:.2f} ms wall per step unprofiled "
+          f"({batch * steps / wall:,.0f} arena-steps/s); thunks {total / steps / 1e3:.2f} ms "
+          "per step (profiled)")
+    for stage, us in sorted(by_stage.items(), key=lambda kv: -kv[1]):
+        print(f"  {stage:18s} {us / steps / 1e3:8.3f} ms/step {100 * us / total:5.1f} %")
+    for (stage, name), us in sorted(by_thunk.items(), key=lambda kv: -kv[1])[:top]:
+        print(f"    {us / steps:9.1f} us/step  {stage:10s} {name}")
+    return {"wall_s": wall, "stages_us_per_step": {k: v / steps for k, v in by_stage.items()}}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
@@ -117,11 +171,18 @@ def main() -> None:
     a_trace.add_argument("--steps", type=int, default=50)
     a_st = sub.add_parser("stages", help="wall time of each stage of one step")
     a_st.add_argument("batch", type=int, nargs="?", default=1024)
+    a_cpu = sub.add_parser("cpu", help="CPU time of each stage inside the episode loop")
+    a_cpu.add_argument("batch", type=int, nargs="?", default=1024)
+    a_cpu.add_argument("--steps", type=int, default=20)
+    a_cpu.add_argument("--top", type=int, default=10, help="also list the N longest thunks")
+    a_cpu.add_argument("--dir", default=None, help="where to keep the trace (default: a temp folder)")
     a = ap.parse_args()
     if a.what == "hlo":
         hlo(a.batch, a.path, a.steps)
     elif a.what == "trace":
         trace(a.batch, a.dir, a.steps)
+    elif a.what == "cpu":
+        cpu(a.batch, a.steps, a.top, a.dir)
     else:
         stages(a.batch)
 

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import execution
-from .bitmask import ZERO, below
+from .bitmask import ZERO, below, low_bits
 from .config import Config
 from .numerics import argmin_first, chain_or, select
 
@@ -177,6 +177,8 @@ def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_x
         excluded = excluded | (circles[4] > config.camera_range)
     seen, key = object_keys(config, circles, top, label, excluded)              # (..., K)
     first, last = span_pixels(config, circles, radius)
+    if execution.current().materialise:
+        return _cpu_masks(config, key, seen, first, last, label[:m])
     cover = jnp.where(seen[..., None], below(last + 1) & ~below(first), ZERO)  # (..., K, 2)
     key, cover = _materialise(key, cover)
     # An event's pixels that any nearer object j (key_j < key_k) covers are hidden.
@@ -186,6 +188,26 @@ def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_x
     colour = label[:m] == jnp.arange(1, config.n_colours + 1)[:, None]          # (C, M)
     word = chain_or(jnp.where(colour[..., None], visible[..., None, :, :], ZERO), axis=-2)
     return word[..., 0], word[..., 1]                                           # (..., C) x 2
+
+
+def _cpu_masks(config: Config, key, seen, first, last, label) -> tuple[jax.Array, jax.Array]:
+    """The end of `camera_masks` in the CPU's form (Plan.materialise): the same words.
+    The span's ends are materialised (K,) rather than its two words (K, 2) (the scatter
+    of the words recomputed the span's arithmetic per word, in a transposed layout), an
+    unseen object gets the empty span [0, 0) (zero words), and each word is reduced over
+    the last axis (objects, then events), which XLA's CPU backend runs faster than a
+    reduction over a middle axis. Bitwise ORs: exact in any order."""
+    m = label.shape[0]
+    key, start, stop = _materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
+    nearer = key[..., None, :] < key[..., :m, None]              # (..., M, K): j nearer than k
+    colour = label == jnp.arange(1, config.n_colours + 1)[:, None]               # (C, M)
+    out = []
+    for offset in (0, 32):   # the mask's low and high words
+        word = low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+        hidden = chain_or(jnp.where(nearer, word[..., None, :], ZERO), axis=-1)  # (..., M)
+        visible = word[..., :m] & ~hidden
+        out.append(chain_or(jnp.where(colour, visible[..., None, :], ZERO), axis=-1))  # (..., C)
+    return out[0], out[1]
 
 
 def _check_camera_inputs(config: Config, pose, robots_xy, events_xy, events_colour) -> None:

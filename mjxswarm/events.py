@@ -8,7 +8,7 @@ import jax.numpy as jnp
 
 from .config import Config, Params
 from . import neighbours
-from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, select
+from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, materialise, select
 
 
 # Candidate positions drawn per new event; the first one clear of every robot is used.
@@ -41,6 +41,9 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     (16 bits per coordinate: 24 um steps), the colour one more. robots_xy (R, 2).
     """
     bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
+    # computed once on CPUs (Plan.materialise): else each consumer (the clear test for
+    # every robot, the picks of x and y, the colour) redoes the hash
+    bits = materialise(bits)
     half = config.arena_size / 2 - config.spawn_margin
     cand = bits[..., :SPAWN_CANDIDATES]
 

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config, Params
-from .numerics import argmax_first, chain_any, chain_max, first_true, int_sum
+from .numerics import argmax_first, chain_any, chain_max, first_true, int_sum, materialise
 
 
 def response_probability(stimulus: jax.Array, threshold: jax.Array, steepness: jax.Array,
@@ -43,7 +43,8 @@ def choose(config: Config, key: jax.Array, probability: jax.Array,
         first = first_true(passed, axis=1)
         return jnp.where(chain_any(passed, axis=1), first, -1).astype(jnp.int32)
     # Reductions over the C colours as chains (numerics.py: no kernel of their own on GPUs)
-    passed = jax.random.uniform(k_draw, (n, c)) < probability
+    # the draw computed once on CPUs (Plan.materialise), not in each consumer of `passed`
+    passed = materialise(jax.random.uniform(k_draw, (n, c))) < probability
     score = jnp.where(passed, stimulus, -jnp.inf)
     best = chain_max(score, axis=1)[:, None]
     tied = passed & (score == best)

@@ -183,6 +183,11 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
                                    state.events_xy)
     with jax.named_scope("sense"):
         seen = sense(config, params, state, near)
+        # computed once on CPUs (Plan.materialise): each consumer would redo the run
+        # finder and eq. (1). (Not the IR readings: materialising them moves where XLA
+        # contracts a multiply-add, which changes last bits of the reference model.)
+        modulated, centre = numerics.materialise(seen.modulated, seen.centre)
+        seen = seen._replace(modulated=modulated, centre=centre)
     with jax.named_scope("decide"):
         decision = controller.decide(config, params, state, seen.stimulus, seen.modulated,
                                      k_choice)

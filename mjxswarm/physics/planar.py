@@ -15,7 +15,8 @@ import numpy as np
 
 from ..config import Config
 from .kinematics import twist
-from ..numerics import exact_sum
+from ..numerics import exact_sum, materialise
+
 
 
 def init(config: Config, pose: jax.Array) -> Any:
@@ -57,6 +58,9 @@ def contact_passes(config: Config, xy: jax.Array, partner: Callable[[jax.Array],
         # (numerics.py); measured 1.1e5 vs 9.5e4 arena-steps/s for the ordered float sum on the CPU.
         x = jnp.clip(x + exact_sum(push * dx, axis=1), -limit, limit)
         y = jnp.clip(y + exact_sum(push * dy, axis=1), -limit, limit)
+        # computed once per pass on CPUs (Plan.materialise): else each pass redoes the
+        # earlier ones for each of its pairs
+        x, y = materialise(x, y)
     return jnp.stack([x, y], axis=-1)
 
 
