@@ -7,6 +7,10 @@
                                                       time per simulated step
     python benchmarks/profile.py stages [BATCH]       wall time of each stage of one
                                                       control step, vmapped over a batch
+    python benchmarks/profile.py rate [BATCH]         arena-steps/s of `evaluate_fn` (as
+                                                      bench_sim) and the process's CPU time
+                                                      per arena-step, the steadier number
+                                                      on a shared machine
     python benchmarks/profile.py cpu [BATCH]          CPU: time of each stage inside the
                                                       compiled episode loop (XLA's thunks
                                                       from a jax.profiler trace, grouped by
@@ -108,6 +112,30 @@ def stages(batch: int, reps: int = 20) -> None:
                                                s.events_colour, s.events_work), st)
 
 
+def rate(batch: int, steps: int, repeats: int) -> None:
+    """bench_sim's measurement (compile apart, one warm-up, median of `repeats` calls)
+    plus the CPU time of this process per arena-step (all of XLA's threads): on a
+    machine shared with other jobs wall time swings with their load, CPU time much less."""
+    import os
+    cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    params, keys = _batch(batch)
+    t = time.perf_counter()
+    compiled = mx.evaluate_fn(cfg, batch=batch).lower(params, keys).compile()
+    compile_s = time.perf_counter() - t
+    jax.block_until_ready(compiled(params, keys))
+    walls, cpus = [], []
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        jax.block_until_ready(compiled(params, keys))
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+    n = batch * cfg.n_steps
+    print(f"{os.environ.get('PYTHONPATH', '.')}: batch {batch}, {cfg.n_steps} steps, compile "
+          f"{compile_s:.1f} s, {n / statistics.median(walls):,.0f} arena-steps/s (median of "
+          f"{repeats}; best {n / min(walls):,.0f}), CPU {statistics.median(cpus) * 1e6 / n:.2f} us "
+          f"per arena-step (min {min(cpus) * 1e6 / n:.2f})", flush=True)
+
+
 STAGES = ("neighbours", "sense", "decide", "act", "physics", "events", "finish", "emit")
 
 
@@ -171,6 +199,10 @@ def main() -> None:
     a_trace.add_argument("--steps", type=int, default=50)
     a_st = sub.add_parser("stages", help="wall time of each stage of one step")
     a_st.add_argument("batch", type=int, nargs="?", default=1024)
+    a_rate = sub.add_parser("rate", help="arena-steps/s and CPU time per arena-step")
+    a_rate.add_argument("batch", type=int, nargs="?", default=1024)
+    a_rate.add_argument("--steps", type=int, default=281)
+    a_rate.add_argument("--repeats", type=int, default=3)
     a_cpu = sub.add_parser("cpu", help="CPU time of each stage inside the episode loop")
     a_cpu.add_argument("batch", type=int, nargs="?", default=1024)
     a_cpu.add_argument("--steps", type=int, default=20)
@@ -181,6 +213,8 @@ def main() -> None:
         hlo(a.batch, a.path, a.steps)
     elif a.what == "trace":
         trace(a.batch, a.dir, a.steps)
+    elif a.what == "rate":
+        rate(a.batch, a.steps, a.repeats)
     elif a.what == "cpu":
         cpu(a.batch, a.steps, a.top, a.dir)
     else:

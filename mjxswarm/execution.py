@@ -12,8 +12,12 @@ platform's default plan is fixed, so a platform's results do not change.
     reductions  "native": reductions over small axes as XLA reduce ops (fast on CPUs);
                 "chains": as static chains of elementwise ops (numerics.py: on GPUs a
                 reduction is a kernel of its own, and a slow one over a few elements).
-    materialise compute the camera's per-object keys once through a scatter (CPUs: XLA's
-                CPU compiler would otherwise recompute them in each consumer).
+    materialise compute values with several consumers once, through a scatter
+                (`numerics.materialise`; CPUs: XLA's CPU compiler would otherwise redo
+                their arithmetic in each consumer): the camera's per-object keys and span
+                ends, the contact passes' positions, the poses after physics, the
+                respawn's random bits, the choice's draw, the modulated stimulus and the
+                run centres; with it the camera's words are reduced over a last axis.
     camera      "xla": the occluding camera as XLA ops; "kernel": one Pallas kernel for
                 the camera of every arena of the batch (camera_kernel.py; GPUs, one
                 device: the kernel has no sharding rule).
