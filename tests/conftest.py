@@ -30,8 +30,47 @@ if os.environ.get("MJXSWARM_TEST_CACHE", "1") != "0":
 # still computes its table in a process of its own without it, as users' programs are
 # compiled. Processes the tests start get it too (MJXSWARM_TEST_XLA_FLAGS, for the tests
 # that set XLA_FLAGS themselves).
-TEST_XLA_FLAGS = ("--xla_backend_optimization_level=1"
+TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={os.environ.get('MJXSWARM_TEST_XLA_LEVEL', '1')}"
                   if os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0" else "")
 os.environ["MJXSWARM_TEST_XLA_FLAGS"] = TEST_XLA_FLAGS
 if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+
+
+# MJXSWARM_TEST_CPU_REPORT=FILE: per test (its setup, call and teardown, so a module
+# fixture counts in the first test that uses it), the CPU seconds of the test process and
+# of the subprocesses it waited for, and the XLA compiles of the test process (count and
+# seconds), written to FILE (JSON lines, one file per xdist worker) to find what the
+# suite's time goes to. Off by default.
+_CPU_REPORT = os.environ.get("MJXSWARM_TEST_CPU_REPORT")
+if _CPU_REPORT:
+    import json
+    import resource
+
+    import pytest
+
+    _compiles = [0, 0.0]
+
+    def _on_compile(event, duration, **_):
+        if event == "/jax/core/compile/backend_compile_duration":
+            _compiles[0] += 1
+            _compiles[1] += duration
+
+    import jax.monitoring
+    jax.monitoring.register_event_duration_secs_listener(_on_compile)
+
+    def _cpu():
+        s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return s.ru_utime + s.ru_stime, c.ru_utime + c.ru_stime
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        (s0, c0), n0, t0 = _cpu(), list(_compiles), __import__("time").perf_counter()
+        yield
+        (s1, c1), t1 = _cpu(), __import__("time").perf_counter()
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        with open(f"{_CPU_REPORT}.{worker}", "a") as f:
+            f.write(json.dumps(dict(test=item.nodeid, cpu_s=round(s1 - s0, 3),
+                                    children_cpu_s=round(c1 - c0, 3), wall_s=round(t1 - t0, 3),
+                                    compiles=_compiles[0] - n0[0],
+                                    compile_s=round(_compiles[1] - n0[1], 3))) + "\n")

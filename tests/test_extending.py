@@ -36,9 +36,10 @@ def test_function_fields_are_validated():
 
 
 def test_evaluate_fn_sits_inside_a_users_jit_with_params_built_there():
-    thetas = np.array([3.0, 6.0, 12.0], np.float32)
-    keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(3, dtype=jnp.uint32))
-    f = mx.evaluate_fn(TINY, batch=3)
+    # batch 2: `evaluate` below is then the program of the simulate calls above (one compile)
+    thetas = np.array([3.0, 12.0], np.float32)
+    keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(2, dtype=jnp.uint32))
+    f = mx.evaluate_fn(TINY, batch=2)
 
     @jax.jit
     def objective(theta, keys):      # Params built from traced values, metrics as JAX arrays

@@ -180,8 +180,10 @@ _KERNEL_CELLS = [
     "print('backend', BEFORE == matplotlib.get_backend(), 'pyplot' in str(sys.modules.get('matplotlib.pyplot')))",
     "import matplotlib.pyplot as plt\nplt.plot([0, 1], [0, 1])\nplt.show()",
     "from pathlib import Path\nimport tempfile\n"
-    "sw = mjxswarm.sweep.loads('name = \"k\"\\nruns = 3\\n[config]\\nhorizon_s = 1\\nn_robots = 2\\n"
-    "n_events = 3\\n[[settings]]\\nlabel = \"a\"\\n')\n"
+    # the provenance sweep's config and batch (SWEEP below: 2 settings x 3 runs), so that its
+    # command line loads this program from the session's compilation cache (conftest.py)
+    "sw = mjxswarm.sweep.loads('name = \"k\"\\nruns = 3\\n[config]\\nhorizon_s = 2\\nn_robots = 2\\n"
+    "n_events = 3\\n[[settings]]\\nlabel = \"a\"\\n[[settings]]\\nlabel = \"b\"\\ntheta = 8\\n')\n"
     "m = mjxswarm.sweep.run(sw, tempfile.mkdtemp())\nprint('ran', m['sweep']['runs'])",
 ]
 

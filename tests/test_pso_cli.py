@@ -19,6 +19,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 # 10 s episodes (156 steps: a task takes ~8 s to process, so some get done), 3 events,
 # 3 particles x 2 runs: the simulator compiles in seconds and each iteration is ~0.1 s.
+# Runs pass --no-gif: the report's 30 s episode GIF (a rollout program and its drawing)
+# is checked with the sweep of tests/test_outputs.py and in tests/test_render.py.
 TINY = """
 name = "{name}"
 strategy = "{strategy}"
@@ -67,7 +69,7 @@ def write(tmp_path, name="tiny", preset="fig5b", strategy="private_adaptive", ex
 def weighted_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("pso_w")
     path = write(tmp, iterations=6)
-    assert main([str(path), "--out", str(tmp / "out"), "--quiet"]) == 0
+    assert main([str(path), "--out", str(tmp / "out"), "--quiet", "--no-gif"]) == 0
     return tmp / "out" / "tiny", path
 
 
@@ -111,7 +113,7 @@ def test_cli_writes_every_output_and_beats_or_matches_start(weighted_run):
 def test_pareto_mode_writes_front(tmp_path):
     path = write(tmp_path, name="tinyp", preset="fig9a", strategy="public",
                  extra='[search.alpha]\nlower = 0.0\nupper = 3.0\n[objective]\nmode = "pareto"\n')
-    assert main([str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert main([str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-gif"]) == 0
     out = tmp_path / "out" / "tinyp"
     assert (out / "front.png").stat().st_size > 0
     front = pd.read_parquet(out / "front.parquet")
@@ -142,7 +144,7 @@ def test_interrupted_subprocess_resumed_equals_uninterrupted(tmp_path, weighted_
     assert not (out / "tiny" / "best.json").exists()          # it really died mid-run
     done = int(np.load(ckpt)["done"])
     assert 1 <= done < 6
-    assert main([str(path), "--out", str(out), "--quiet", "--resume"]) == 0
+    assert main([str(path), "--out", str(out), "--quiet", "--resume", "--no-gif"]) == 0
     a = json.loads((ref_out / "best.json").read_text())
     b = json.loads((out / "tiny" / "best.json").read_text())
     a["file"] = b["file"] = None

@@ -447,7 +447,7 @@ def test_finished_folder_needs_overwrite_and_files_follow_the_umask(reference, t
         assert (folder / "runs.parquet").read_bytes() == before      # left alone
         (folder / ".summary.csv.x1y2.tmp").write_text("left by a kill")
         assert sweep.main([str(f), "--out", str(tmp_path / "out"), "--runs", "2", "--quiet",
-                           "--chunk-size", "2", "--overwrite"]) == 0
+                           "--chunk-size", "2", "--overwrite", "--no-gif"]) == 0
         assert len(pd.read_parquet(folder / "runs.parquet")) == 4
         assert not (folder / ".summary.csv.x1y2.tmp").exists()
         for name in ("runs.parquet", "summary.csv", "manifest.json", "figure.png",
@@ -513,7 +513,7 @@ def test_sweep_cli_ends_cleanly_on_sigterm_and_ctrl_c_and_resumes(reference, tmp
     out, err = p.communicate(timeout=120)
     assert p.returncode == code, err
     assert "Traceback" not in err and "--resume" in err
-    assert sweep.main([str(slow), "--out", str(tmp_path), "--resume", "--quiet"]) == 0
+    assert sweep.main([str(slow), "--out", str(tmp_path), "--resume", "--quiet", "--no-gif"]) == 0
     man = json.loads((tmp_path / "tiny" / "manifest.json").read_text())
     assert man["execution"]["chunks_resumed"] >= 2
     whole = simulate(s.config, s.params, runs=12, seed=5, labels=list(s.labels), batch=1)
@@ -555,12 +555,13 @@ def _pso_file(tmp_path, extra="", iterations=2):
     return path
 
 
+# (--no-gif on successful runs: the report's episode GIF is checked in tests/test_outputs.py)
 @pytest.fixture(scope="module")
 def pso_done(tmp_path_factory):
     from mjxswarm.pso.__main__ import main
     tmp = tmp_path_factory.mktemp("pso")
     path = _pso_file(tmp)
-    assert main([str(path), "--out", str(tmp / "out"), "--quiet"]) == 0
+    assert main([str(path), "--out", str(tmp / "out"), "--quiet", "--no-gif"]) == 0
     return tmp, path
 
 
@@ -616,7 +617,7 @@ def test_pso_finished_folder_needs_overwrite_and_no_stale_front(pso_done, tmp_pa
     assert main([str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     assert "--overwrite" in capsys.readouterr().err
     assert (folder / "best.json").read_bytes() == before
-    assert main([str(path), "--out", str(tmp_path / "out"), "--quiet", "--overwrite"]) == 0
+    assert main([str(path), "--out", str(tmp_path / "out"), "--quiet", "--overwrite", "--no-gif"]) == 0
     assert not (folder / "front.parquet").exists() and not (folder / "front.png").exists()
     assert not (folder / ".best.json.abc.tmp").exists()
     a, b = json.loads(before), json.loads((folder / "best.json").read_text())
@@ -663,7 +664,7 @@ def test_pso_cli_ends_cleanly_on_sigterm_and_ctrl_c_and_resumes(pso_done, tmp_pa
     assert "Traceback" not in err and "--resume" in err
     done = int(np.load(ckpt)["done"])
     assert 1 <= done < 40
-    assert main([str(path), "--out", str(tmp_path), "--quiet", "--resume"]) == 0
+    assert main([str(path), "--out", str(tmp_path), "--quiet", "--resume", "--no-gif"]) == 0
     assert json.loads((tmp_path / "ptiny" / "best.json").read_text())["budget"]["iterations"] == 40
 
 

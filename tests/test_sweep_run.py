@@ -205,9 +205,11 @@ def test_kill_9_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
 
 def test_cli_prints_table_and_where_outputs_went(tiny, tmp_path):
     d, f, _, _, _ = tiny
-    env = {**ENV, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax_cache"),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
-    r = _cli([f, "--out", tmp_path, "--runs", "2"], env=env)
+    # chunks of 3: the program of the fixture's five-chunk run, loaded from the session's
+    # compilation cache (tests/conftest.py) instead of compiled again; no episode GIF (its
+    # rollout and drawing are tested with the provenance sweep of tests/test_outputs.py)
+    args = [f, "--out", tmp_path, "--runs", "2", "--chunk-size", "3", "--no-gif"]
+    r = _cli(args)
     assert r.returncode == 0, r.stderr
     out = r.stdout
     assert "compiled in" in out and "arena-steps/s" in out
@@ -216,7 +218,7 @@ def test_cli_prints_table_and_where_outputs_went(tiny, tmp_path):
         assert str(tmp_path / "tiny" / name) in out
     assert len(pd.read_parquet(tmp_path / "tiny" / "runs.parquet")) == 6
     assert "chunk" in r.stderr                          # the progress bar
-    q = _cli([f, "--out", tmp_path, "--runs", "2", "--quiet", "--overwrite"], env=env)
+    q = _cli([*args, "--quiet", "--overwrite"])
     assert q.returncode == 0 and q.stdout == "" and "chunk" not in q.stderr
 
 

@@ -1,6 +1,7 @@
 """notebooks/pso_tuning.ipynb executed as a researcher opens it without results: it runs a
 smoke-sized Pareto tuning itself (quick mode), redraws the convergence, shows the front
 beside the paper's settings and plots the shipped tuner comparison."""
+import os
 from pathlib import Path
 
 import nbformat
@@ -28,7 +29,7 @@ def test_notebook_tunes_and_draws_convergence_front_and_tuners(tmp_path, monkeyp
     monkeypatch.setenv("MJXSWARM_NOTEBOOK_QUICK", "1")
     monkeypatch.setenv("MJXSWARM_PSO_DIR", str(out))
     monkeypatch.delenv("MJXSWARM_BENCH_DIR", raising=False)   # the shipped table
-    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("MJXSWARM_TEST_XLA_FLAGS", ""))  # conftest.py
     nb = nbformat.read(NOTEBOOK, as_version=4)
     NotebookClient(nb, timeout=300, kernel_name="python3",
                    resources={"metadata": {"path": str(NOTEBOOK.parent)}}).execute()
