@@ -157,7 +157,7 @@ def exact_sum(x: jax.Array, axis: int = -1, resolution: float = 2.0 ** (-24)) ->
     return int_sum(q, axis).astype(jnp.float32) * resolution
 
 
-def materialise(*arrays):
+def materialise(*arrays: jax.Array) -> jax.Array | tuple[jax.Array, ...]:
     """The arrays unchanged, but computed once, where the execution plan says
     (`Plan.materialise`, CPUs). XLA's CPU compiler fuses an elementwise producer into
     each of its consumers and redoes its arithmetic there, once per element of every

@@ -16,7 +16,7 @@ LAYERS = [
     {"config", "execution", "state", "geometry", "bitmask", "_gl", "_progress",
      "compile_cache", "original", "tables"},
     # spec reads the [config] and [base] tables of sweep and tuning files (presets, Config)
-    {"numerics", "presets", "budget", "spec", "files", "physics.kinematics"},
+    {"numerics", "prng", "presets", "budget", "spec", "files", "physics.kinematics"},
     {"camera", "ir", "camera_kernel", "comms", "policy", "events", "metrics", "physics", "neighbours",
      "physics.planar", "physics.mjx"},
     {"sensing", "controller"},
