@@ -26,6 +26,7 @@ from collections import defaultdict
 import jax, jax.numpy as jnp, numpy as np
 import mjxswarm as mx
 from mjxswarm import presets
+print('FROM ' + os.path.dirname(os.path.dirname(os.path.abspath(mx.__file__))), flush=True)
 batch, steps, repeats, profile, hlo = json.loads(sys.argv[1])
 config = mx.Config(horizon_s=steps * 0.064 + 1e-6)
 try:   # trees with the execution plan (issue 15): the public jitted form, default plan
@@ -93,10 +94,18 @@ def main():
     results = []
     for rnd in range(args.rounds):
         for name, src in trees:
-            hlo = os.path.join(args.hlo, f"{name}.hlo.gz") if args.hlo and rnd == 0 else None
+            hlo = (os.path.abspath(os.path.join(args.hlo, f"{name}.hlo.gz"))
+                   if args.hlo and rnd == 0 else None)
             env = dict(os.environ, PYTHONPATH=os.path.abspath(src))
             cfg = json.dumps([args.batch, args.steps, args.repeats, args.profile and rnd == 0, hlo])
-            p = subprocess.run([sys.executable, "-c", CHILD, cfg], env=env, capture_output=True, text=True)
+            # cwd = the tree: `python -c` puts the working directory first on sys.path, so a
+            # child started in a checkout would import the checkout's mjxswarm, not SRC_DIR's
+            p = subprocess.run([sys.executable, "-c", CHILD, cfg], env=env, capture_output=True,
+                               text=True, cwd=os.path.abspath(src))
+            where = [ln for ln in p.stdout.splitlines() if ln.startswith("FROM ")]
+            if where and not where[0][5:].startswith(os.path.abspath(src)):
+                print(f"{name}: imported mjxswarm from {where[0][5:]}, not {src}", flush=True)
+                continue
             line = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
             if p.returncode or not line:
                 print(f"{name}: failed (rc {p.returncode})\n{p.stderr[-3000:]}", flush=True)
