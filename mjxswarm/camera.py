@@ -20,7 +20,7 @@ import numpy as np
 from . import execution
 from .bitmask import ZERO, below, low_bits
 from .config import Config
-from .numerics import argmin_first, chain_or, select
+from .numerics import argmin_first, chain_or, materialise, select
 
 
 def focal_px(config: Config) -> float:
@@ -122,18 +122,6 @@ def object_keys(config: Config, circles: tuple, top: jax.Array, label: jax.Array
     return seen, jnp.where(seen, key, _NO_HIT)
 
 
-def _materialise(*arrays):
-    """The (K,) arrays unchanged, but computed once. XLA's CPU compiler would otherwise
-    fuse their arithmetic into each of its consumers and redo it there; a scatter is never
-    fused into its consumers (optimization_barrier is dropped before fusion on CPU). On a
-    GPU recomputing is cheaper than the scatter, so it applies where the execution plan
-    says (`Plan.materialise`, CPUs)."""
-    if not execution.current().materialise:
-        return arrays
-    index = jnp.arange(arrays[0].shape[0])
-    return tuple(jnp.zeros_like(a).at[index].set(a, unique_indices=True) for a in arrays)
-
-
 def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_xy: jax.Array,
                  events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Per colour, the analysed camera row's pixels of that colour, as 64-bit masks.
@@ -180,7 +168,7 @@ def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_x
     if execution.current().materialise:
         return _cpu_masks(config, key, seen, first, last, label[:m])
     cover = jnp.where(seen[..., None], below(last + 1) & ~below(first), ZERO)  # (..., K, 2)
-    key, cover = _materialise(key, cover)
+    key, cover = materialise(key, cover)
     # An event's pixels that any nearer object j (key_j < key_k) covers are hidden.
     nearer = key[..., :, None] < key[..., None, :m]                             # (..., K_j, M)
     hidden = chain_or(jnp.where(nearer[..., None], cover[..., :, None, :], ZERO), axis=-3)
@@ -198,7 +186,7 @@ def _cpu_masks(config: Config, key, seen, first, last, label) -> tuple[jax.Array
     the last axis (objects, then events), which XLA's CPU backend runs faster than a
     reduction over a middle axis. Bitwise ORs: exact in any order."""
     m = label.shape[0]
-    key, start, stop = _materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
+    key, start, stop = materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
     nearer = key[..., None, :] < key[..., :m, None]              # (..., M, K): j nearer than k
     colour = label == jnp.arange(1, config.n_colours + 1)[:, None]               # (C, M)
     out = []

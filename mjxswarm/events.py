@@ -99,51 +99,36 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     near: the step's neighbour tables (Plan.neighbours = "grid"; the same results over
     each event's candidate robots), None for all pairs.
     """
-    if near is not None:
-        return _process_near(config, params, key, positions, events_xy, events_colour,
-                             events_work, near)
-    dx = positions[:, None, 0] - events_xy[None, :, 0]
-    dy = positions[:, None, 1] - events_xy[None, :, 1]
-    d2 = dx * dx + dy * dy                                                        # (R, M)
-    contact = d2 < config.contact_distance**2
-    touched = chain_any(contact, axis=0)                                          # (M,)
-    if config.work_per_robot:   # the reference supervisor: each robot in contact works
-        work = events_work - params.work_per_step * int_sum(contact, axis=0).astype(jnp.float32)
-    else:
-        work = events_work - jnp.where(touched, params.work_per_step, 0.0)
-    done = touched & (work <= 1e-6)
-    _, worker = argmin_first(jnp.where(contact, d2, jnp.inf), axis=0)             # (M,)
     n_robots = positions.shape[0]
-    credit = (worker[None, :] == jnp.arange(n_robots)[:, None]) & done[None, :]   # (R, M)
-    colour_1h = events_colour[:, None] == jnp.arange(config.n_colours)            # (M, C)
-    # Integer counts over the events (exact in any order), not an integer matmul (slow on
-    # GPUs).
-    processed = int_sum(credit[:, :, None] & colour_1h[None], axis=1)  # (R, C)
-    new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
-                               params.spawn_side_share)
-    events_xy = jnp.where(done[:, None], new_xy, events_xy)
-    events_colour = jnp.where(done, new_colour, events_colour)
-    work = jnp.where(done, 1.0, work)
-    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))
-
-
-def _process_near(config: Config, params: Params, key: jax.Array, positions: jax.Array,
-                  events_xy: jax.Array, events_colour: jax.Array, events_work: jax.Array,
-                  near: neighbours.Neighbours) -> EventUpdate:
-    """`process` over each event's candidate robots (neighbours.py): the same contacts,
-    work, credit (nearest robot in contact, the lowest index among equals) and respawn."""
-    contact, d2 = neighbours.contacts(config, positions, events_xy, near.events)   # (M, K)
-    touched = chain_any(contact, axis=1)
-    if config.work_per_robot:
-        work = events_work - params.work_per_step * int_sum(contact, axis=1).astype(jnp.float32)
+    if near is None:   # all pairs: contact (R, M)
+        dx = positions[:, None, 0] - events_xy[None, :, 0]
+        dy = positions[:, None, 1] - events_xy[None, :, 1]
+        d2 = dx * dx + dy * dy
+        contact, robots_axis = d2 < config.contact_distance**2, 0
+    else:              # each event's candidate robots: contact (M, K)
+        contact, d2 = neighbours.contacts(config, positions, events_xy, near.events)
+        robots_axis = 1
+    touched = chain_any(contact, axis=robots_axis)                                # (M,)
+    if config.work_per_robot:   # the reference supervisor: each robot in contact works
+        work = events_work - params.work_per_step * int_sum(contact, axis=robots_axis).astype(jnp.float32)
     else:
         work = events_work - jnp.where(touched, params.work_per_step, 0.0)
     done = touched & (work <= 1e-6)
-    who = neighbours.worker(contact, d2, near.events)
-    processed = neighbours.credit(positions.shape[0], config.n_colours, who, events_colour, done)
+    # credit: the nearest robot in contact, the lowest index among equals
+    if near is None:
+        _, worker = argmin_first(jnp.where(contact, d2, jnp.inf), axis=0)         # (M,)
+        credit = (worker[None, :] == jnp.arange(n_robots)[:, None]) & done[None, :]  # (R, M)
+        colour_1h = events_colour[:, None] == jnp.arange(config.n_colours)        # (M, C)
+        # Integer counts over the events (exact in any order), not an integer matmul (slow
+        # on GPUs).
+        processed = int_sum(credit[:, :, None] & colour_1h[None], axis=1)         # (R, C)
+    else:
+        who = neighbours.worker(contact, d2, near.events)
+        processed = neighbours.credit(n_robots, config.n_colours, who, events_colour, done)
     new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
                                params.spawn_side_share, near=near)
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
     return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))
+

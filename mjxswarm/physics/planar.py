@@ -18,7 +18,6 @@ from .kinematics import twist
 from ..numerics import exact_sum, materialise
 
 
-
 def init(config: Config, pose: jax.Array) -> Any:
     return pose
 
