@@ -120,6 +120,10 @@ class Config:
                                      # twice while in S2, receivers average over packets in range
     chain_runs: bool = False         # run k of a setting starts with the controllers as run k-1 ended (code)
     spec_floor: bool = True          # specialisation moves floored at the lost threshold (False: none, code at 858ab7d)
+    switch_latency: bool = False     # the controller's switch runs one FSM case per step (code, epuck_crown.c updateRobot):
+                                     # a robot that picks a colour is tested for lost/arrival only from the next step, S3
+                                     # (`steps < STEPS_IDLE`) lasts process_steps + 1 steps, and the step leaving S3 spins
+                                     # without a choice or an adaptation; False: all in the same step (our first version)
     zero_threshold_responds: bool = False  # a threshold <= 0 responds even to a zero stimulus (code: checkThreshold)
     stimulus_cap: str = "none"       # eq. (1) result capped at the camera stimulus ("camera", code) or not
     adapt_on: str = "credit"         # thresholds move on an event's credit or on FSM transitions ("fsm", code)
@@ -217,7 +221,8 @@ class Config:
         for name in ("response", "modulation"):
             _check(getattr(self, name) is None or callable(getattr(self, name)), name,
                    getattr(self, name), "None or a function (docs/extending.md)")
-        for name in ("spec_floor", "zero_threshold_responds", "chain_runs", "spawn_clear"):
+        for name in ("spec_floor", "zero_threshold_responds", "chain_runs", "spawn_clear",
+                     "switch_latency"):
             _check(isinstance(getattr(self, name), bool), name, getattr(self, name), "True or False")
         _check(isinstance(self.spawn_margin, (int, float)) and not isinstance(self.spawn_margin, bool)
                and math.isfinite(self.spawn_margin)

@@ -78,6 +78,7 @@ def decide(config: Config, params: Params, state: SimState, stimulus: jax.Array,
     STEPS_SEARCH = 18, i.e. 19); one that keeps searching lowers its thresholds by
     delta_theta. A robot going to a task loses it when its modulated stimulus falls under
     the lost threshold and arrives when its camera stimulus exceeds the perform threshold.
+    Config.switch_latency spreads these over the controller's steps (see there).
     """
     in_s1, in_s2 = state.fsm == S1, state.fsm == S2
     if config.response is None:
@@ -89,16 +90,27 @@ def decide(config: Config, params: Params, state: SimState, stimulus: jax.Array,
     pick = policy.choose(config, key, probability, modulated)
     start = in_s1 & (pick >= 0)
     start = start & (state.searched.astype(jnp.float32) >= params.search_delay)
-    searching = in_s1 & ~start
+    if config.switch_latency:
+        # The controller's switch runs one case per step: the step that leaves S3
+        # (searched = -1, set in `finish`) only spins, and a robot that has just picked
+        # a colour is tested for lost and arrival from the next step on.
+        idle = state.searched < 0
+        start = start & ~idle
+        searching = in_s1 & ~start & ~idle
+    else:
+        searching = in_s1 & ~start
     thresholds = policy.adapt_search(params, state.thresholds, searching)
     chosen = jnp.where(start, pick, state.chosen)
-    going = in_s2 | start
+    going = in_s2 if config.switch_latency else in_s2 | start
     lost = going & (take_or_zero(modulated, chosen) < params.lost_threshold)
     arrive = going & ~lost & (take_or_zero(stimulus, chosen) > params.perform_threshold)
     fsm = jnp.where(start, S2, state.fsm)
     fsm = jnp.where(lost, S1, jnp.where(arrive, S3, fsm))
     chosen = jnp.where(lost, -1, chosen)
-    timer = jnp.where(arrive, params.process_steps.astype(jnp.int32), state.timer)
+    s3_steps = params.process_steps.astype(jnp.int32)
+    if config.switch_latency:
+        s3_steps = s3_steps + 1    # `if (steps < STEPS_IDLE) steps++; else leave`: 121 steps
+    timer = jnp.where(arrive, s3_steps, state.timer)
     chosen_onehot = chosen[:, None] == jnp.arange(config.n_colours)          # (R, C)
     return Decision(fsm=fsm, chosen=chosen, chosen_onehot=chosen_onehot, timer=timer,
                     thresholds=thresholds, searching=searching, arrived=arrive)
@@ -153,5 +165,7 @@ def finish(config: Config, params: Params, state: SimState, decision: Decision,
     next_fsm = jnp.where(finished, S1, fsm)
     next_chosen = jnp.where(finished, -1, decision.chosen)
     searched = jnp.where((next_fsm == S1) & decision.searching, state.searched + 1, 0)
+    if config.switch_latency:
+        searched = jnp.where(finished, -1, searched)   # the next step only spins (`decide`)
     return Progress(fsm=next_fsm, chosen=next_chosen, timer=timer, thresholds=thresholds,
                     searched=searched, state_steps=state_steps)
