@@ -243,24 +243,18 @@ def _spells(seq, value):
 def test_switch_latency_adds_the_controllers_steps_around_s3():
     """The original controller's switch runs one FSM case per step: S3 lasts
     process_steps + 1 steps, the step after it spins without a choice or an adaptation,
-    and a robot that has just picked a colour is in S2 for at least that step."""
+    and a robot that has just picked a colour is in S2 for at least that step. (Without
+    the option S3 lasts process_steps: test_sim's FSM test.)"""
     params = Params(theta=2.0, steepness=np.inf, delta_theta=0.05, process_steps=20.0)
-    cfg = Config(**SMALL, horizon_s=40.0, adapt_on="fsm")
-    lengths = {}
-    for latency in (False, True):
-        traj = _trajectory(cfg.replace(switch_latency=latency), params, run=1)
-        fsm, th = np.asarray(traj.fsm), np.asarray(traj.thresholds)[:, :, 0]
-        s3 = [(r, s, n) for r in range(fsm.shape[1]) for s, n in _spells(fsm[:, r], 2)
-              if s > 0 and s + n < fsm.shape[0]]          # whole spells only
-        assert len(s3) >= 2
-        lengths[latency] = {n for _, _, n in s3}
-        if latency:
-            for r, s, n in s3:
-                after = s + n                                 # the step leaving S3
-                assert fsm[after, r] == S1                    # spins, chooses nothing
-                # +1 at S3 -> S1 is applied in the S3 step's finish; the idle step moves nothing
-                assert th[after, r] == th[after - 1, r]
-            assert not np.any((fsm[:-1] == S1) & (fsm[1:] == 2))   # never S1 -> S3 at once
-    # without the latency a robot still at its event may pick and reach it again in the
-    # step S3 ends, so S3 spells join up (20, 40, 60 ... steps)
-    assert all(n % 20 == 0 for n in lengths[False]) and lengths[True] == {21}
+    cfg = Config(**SMALL, horizon_s=20.0, adapt_on="fsm", switch_latency=True)
+    traj = _trajectory(cfg, params, run=1)
+    fsm, th = np.asarray(traj.fsm), np.asarray(traj.thresholds)[:, :, 0]
+    s3 = [(r, s, n) for r in range(fsm.shape[1]) for s, n in _spells(fsm[:, r], 2)
+          if s > 0 and s + n < fsm.shape[0]]          # whole spells only
+    assert len(s3) >= 2 and {n for _, _, n in s3} == {21}
+    for r, s, n in s3:
+        after = s + n                                 # the step leaving S3
+        assert fsm[after, r] == S1                    # spins, chooses nothing
+        # the +1 at S3 -> S1 comes in the last S3 step; the idle step moves nothing
+        assert th[after, r] == th[after - 1, r]
+    assert not np.any((fsm[:-1] == S1) & (fsm[1:] == 2))   # never S1 -> S3 at once
