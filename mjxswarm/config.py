@@ -129,6 +129,8 @@ class Config:
     adapt_on: str = "credit"         # thresholds move on an event's credit or on FSM transitions ("fsm", code)
     ir_table: str = "design"         # IR look-up table: DESIGN.md's Webots e-puck table, or the world file's ("world")
     ir_bias: float = 67.0            # subtracted from IR readings in avoidance: free space (67) gives no turn; code: 300
+    steer_centre: str = "exact"      # S2 steering error: "exact" = run centre - (W - 1)/2 (our choice); "code" = the
+                                     # controller's (int)(min + max)/2 - 26, i.e. floor(centre) - W/2 (epuck_crown.c chromataxis)
     start_poses: str = "random"      # robots' poses at each run start: "random" (spawn grid) or "world" (the world file's five)
     wheel_noise: str = "none"        # "slip": each wheel's speed times U(1 - wheel_slip, 1 + wheel_slip) each step (Webots' slipNoise)
     # Webots' kinematic mode (DifferentialWheels without the Enki plugin; docs/model.md §9c)
@@ -196,6 +198,8 @@ class Config:
                "True or False")
         _check(self.emission in EMISSIONS, "emission", self.emission, f"one of {EMISSIONS}")
         _check(self.start_poses in START_POSES, "start_poses", self.start_poses, f"one of {START_POSES}")
+        _check(self.steer_centre in ("exact", "code"), "steer_centre", self.steer_centre,
+               "'exact' or 'code'")
         _check(self.start_poses != "world" or (self.n_robots == 5 and self.arena_size >= 1.4),
                "start_poses", self.start_poses,
                f"'world' only with n_robots = 5 and arena_size >= 1.4 m (the world file's five poses "

@@ -43,8 +43,12 @@ def wheel_speeds(config: Config, params: Params, fsm: jax.Array, target_px: jax.
     (R,) plus avoidance; S3: slow forward plus avoidance.
     """
     avoid_l, avoid_r = avoidance(ir, config.ir_bias)
-    centre = (config.camera_width - 1) / 2.0
-    steer = params.steer_gain * (target_px - centre)
+    if config.steer_centre == "code":
+        # the controller: pos = (int)(min + max) / 2 (integer division), error pos - 26
+        error = jnp.floor(target_px) - config.camera_width // 2
+    else:
+        error = target_px - (config.camera_width - 1) / 2.0
+    steer = params.steer_gain * error
     s2_l = params.cruise_speed + steer + avoid_l
     s2_r = params.cruise_speed - steer + avoid_r
     s3_l = params.process_speed + avoid_l

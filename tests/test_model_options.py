@@ -258,3 +258,21 @@ def test_switch_latency_adds_the_controllers_steps_around_s3():
         # the +1 at S3 -> S1 comes in the last S3 step; the idle step moves nothing
         assert th[after, r] == th[after - 1, r]
     assert not np.any((fsm[:-1] == S1) & (fsm[1:] == 2))   # never S1 -> S3 at once
+
+
+def test_steer_centre_code_steers_as_the_controllers_integer_centre():
+    """The controller steers on (int)(min + max) / 2 - 26: a run centred in the image
+    (pixels 25, 26: centre 25.5) turns the robot left by 10 steps/s per wheel, one
+    centred on pixel 26 not at all; the exact centre does the opposite."""
+    from mjxswarm import controller
+    from mjxswarm.state import S2 as s2
+    fsm = jnp.array([s2, s2], jnp.int32)
+    target = jnp.array([25.5, 26.0], jnp.float32)
+    ir = jnp.full((2, 8), 300.0, jnp.float32)              # the world table's free space
+    for centre, expected in (("exact", [[300, 300], [305, 295]]),
+                             ("code", [[290, 310], [300, 300]])):
+        cfg = Config.reference(steer_centre=centre)
+        wheels = controller.wheel_speeds(cfg, Params(), fsm, target, ir)
+        np.testing.assert_allclose(np.asarray(wheels), expected, atol=1e-4)
+    with pytest.raises(ValueError, match="steer_centre"):
+        Config(steer_centre="round")
