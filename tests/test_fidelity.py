@@ -56,3 +56,24 @@ def test_sensitivity_counts_flips_against_the_first_variant():
     assert table.settings_agree.tolist() == [1, 2]
     assert table.flipped_vs_first.tolist() == ["", "c1"]
     assert "`c1`" in fidelity.format_markdown(table, "base")
+
+
+def test_fidelity_chance_matches_the_normal_law():
+    """benchmarks/fidelity_chance.py (docs/fidelity.md's "How far the target can be
+    reached"): uncorrelated metrics at k = 1 agree with probability P(|N(0,1)| < 2)^2, and
+    the seeds share the original sample, so their counts are correlated."""
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "fidelity_chance.py"
+    spec = importlib.util.spec_from_file_location("fidelity_chance", path)
+    chance = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(chance)
+    rng = np.random.default_rng(0)
+    ok = chance.agree_counts(np.zeros(18), 40_000, 2, 1.0, rng)
+    assert abs(ok.mean() - 0.9545 ** 2) < 0.005
+    n = ok.sum(-1)
+    # seeds share the original's sample: their counts correlate (0.13; 0 +- 0.005 if not)
+    assert np.corrcoef(n[:, 0], n[:, 1])[0, 1] > 0.08
+    rho = chance.run_level_correlation()
+    assert len(rho) == 18 and all(-1 < r < 0 for r in rho.values())
