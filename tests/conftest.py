@@ -39,8 +39,9 @@ if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
 
 # MJXSWARM_TEST_CPU_REPORT=FILE: per test (its setup, call and teardown, so a module
 # fixture counts in the first test that uses it), the CPU seconds of the test process and
-# of the subprocesses it waited for, and the XLA compiles of the test process (count and
-# seconds), written to FILE (JSON lines, one file per xdist worker) to find what the
+# of the subprocesses it waited for, and the XLA compiles of the test process (count,
+# seconds, the functions of those of 2 s or more, loads from the persistent cache; and the
+# seconds tracing and lowering to XLA), written to FILE (JSON lines, one file per xdist worker) to find what the
 # suite's time goes to. Off by default.
 _CPU_REPORT = os.environ.get("MJXSWARM_TEST_CPU_REPORT")
 if _CPU_REPORT:
@@ -49,15 +50,27 @@ if _CPU_REPORT:
 
     import pytest
 
-    _compiles = [0, 0.0]
+    _compiles = [0, 0.0, 0.0]   # XLA compiles, their seconds, seconds tracing and lowering
+    _long: list = []        # (function, seconds) of each compile of 2 s or more
+    _hits = [0]             # programs loaded from the persistent compilation cache
 
-    def _on_compile(event, duration, **_):
+    def _on_compile(event, duration, fun_name="?", **_):
         if event == "/jax/core/compile/backend_compile_duration":
             _compiles[0] += 1
             _compiles[1] += duration
+            if duration >= 2.0:
+                _long.append((fun_name, round(duration, 1)))
+        elif event in ("/jax/core/compile/jaxpr_trace_duration",
+                       "/jax/core/compile/jaxpr_to_mlir_module_duration"):
+            _compiles[2] += duration
+
+    def _on_event(event, **_):
+        if event == "/jax/compilation_cache/cache_hits":
+            _hits[0] += 1
 
     import jax.monitoring
     jax.monitoring.register_event_duration_secs_listener(_on_compile)
+    jax.monitoring.register_event_listener(_on_event)
 
     def _cpu():
         s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -66,6 +79,8 @@ if _CPU_REPORT:
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(item, nextitem):
         (s0, c0), n0, t0 = _cpu(), list(_compiles), __import__("time").perf_counter()
+        h0 = _hits[0]
+        _long.clear()
         yield
         (s1, c1), t1 = _cpu(), __import__("time").perf_counter()
         worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
@@ -73,4 +88,6 @@ if _CPU_REPORT:
             f.write(json.dumps(dict(test=item.nodeid, cpu_s=round(s1 - s0, 3),
                                     children_cpu_s=round(c1 - c0, 3), wall_s=round(t1 - t0, 3),
                                     compiles=_compiles[0] - n0[0],
-                                    compile_s=round(_compiles[1] - n0[1], 3))) + "\n")
+                                    compile_s=round(_compiles[1] - n0[1], 3),
+                                    trace_s=round(_compiles[2] - n0[2], 3),
+                                    cache_hits=_hits[0] - h0, long_compiles=list(_long))) + "\n")

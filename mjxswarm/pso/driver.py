@@ -13,6 +13,7 @@ luckiest single draw.
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Callable
 
@@ -26,7 +27,17 @@ from .core import PSOOptions, PSOState
 def iteration_key(seed: int, iteration: int) -> jax.Array:
     """The PRNG key of `ask` at `iteration`: a pure function of (seed, iteration), so a
     resumed run draws exactly what the uninterrupted one did."""
-    return jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), 1), iteration)
+    # fold_in(fold_in(PRNGKey(seed), 1), iteration), the same bits, with the seed's stream
+    # kept and the last fold compiled once: op by op it took most of an iteration's time
+    return _fold_in(_ask_stream(int(seed)), iteration)
+
+
+@functools.lru_cache(maxsize=64)
+def _ask_stream(seed: int) -> jax.Array:
+    return jax.random.fold_in(jax.random.PRNGKey(seed), 1)
+
+
+_fold_in = jax.jit(jax.random.fold_in)
 
 
 def init_key(seed: int) -> jax.Array:

@@ -134,7 +134,7 @@ def minimize(f: Callable, bounds: tuple[Any, Any], *, particles: int = 20,
         if model:
             seen_x.append(x)
             seen_f.append(fx[:, 0])
-        history[t] = float(swarm.state.best_f[0])
+        history[t] = float(np.asarray(swarm.state.best_f)[0])
         if callback is not None:
             callback(t, swarm.state)
     x_best, fun = swarm.best()
