@@ -91,3 +91,31 @@ if _CPU_REPORT:
                                     compile_s=round(_compiles[1] - n0[1], 3),
                                     trace_s=round(_compiles[2] - n0[2], 3),
                                     cache_hits=_hits[0] - h0, long_compiles=list(_long))) + "\n")
+
+
+# The order in which the two xdist workers take the test files (pyproject.toml: `--dist
+# loadfile --no-loadscope-reorder`): the most expensive first, so that the last files
+# handed out are short ones and both workers finish together (xdist's default order,
+# by the number of tests per file, left files of one or two long tests, e.g. the guard's
+# and the notebooks', for the end: a tail with one worker idle). CPU seconds per file,
+# rounded, from the meter above (MJXSWARM_TEST_CPU_REPORT, 2026-12-16, the 2-core CPU
+# under load); files not listed come after, in their usual order. Only the order changes:
+# a file's tests still run in one worker, in their order.
+FILE_COST = {
+    "test_robustness.py": 110, "test_outputs.py": 105, "test_model_options.py": 85,
+    "test_extending.py": 85, "test_notebook.py": 75, "test_segments.py": 75,
+    "test_numerics.py": 70, "test_sim.py": 60, "test_neighbours.py": 60,
+    "test_pso_cli.py": 55, "test_pso_core.py": 55, "test_camera_kernel.py": 50,
+    "test_sweep_run.py": 45, "test_guard.py": 45, "test_render.py": 35,
+    "test_webots_kinematic.py": 30, "test_macro.py": 30, "test_tuners.py": 25,
+    "test_compile_cache.py": 25, "test_tuners_notebook.py": 20, "test_mjx.py": 20,
+    "test_camera.py": 18, "test_calibrate.py": 16, "test_ir.py": 14, "test_policy.py": 11,
+    "test_events.py": 11, "test_prng.py": 7, "test_controller.py": 6, "test_physics.py": 5,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    files = {}
+    for item in items:
+        files.setdefault(item.path.name, len(files))
+    items.sort(key=lambda item: (-FILE_COST.get(item.path.name, 0), files[item.path.name]))

@@ -172,8 +172,11 @@ def test_fsm_rules_hold_along_a_run(default_runs):
 
 def test_threshold_far_above_any_stimulus_processes_nothing():
     """Nobody leaves S1 or moves, and no event appears under a robot (respawn avoids
-    them), so nothing is processed in any run."""
-    df = mjxswarm.simulate(DEFAULT.replace(horizon_s=18.0), Params(theta=1000.0), runs=8, seed=0)
+    them), so nothing is processed in any run. (CFG with 3 x 2 runs: the program of the
+    module's batch, only the parameters differ.)"""
+    far = Params.stack([Params(theta=1000.0)] * len(SETTINGS))
+    df = mjxswarm.simulate(CFG, far, runs=RUNS, seed=0)
+    assert len(df) == 6
     assert (df["tasks"] == 0).all()
     assert (df["distance_m"] == 0.0).all()                   # spinning on the spot
     assert (df["frac_s1"] == 1.0).all()
