@@ -33,10 +33,12 @@ def test_segments_only_for_calls_long_enough_to_sit_silent():
     assert 2 <= long <= 32
 
 
+SMALL = dict(n_robots=3, n_events=4, horizon_s=2.56)   # 40 steps: 4 segments of 10
+
+
 @pytest.mark.parametrize("chained", [False, True])
 def test_segmented_runs_equal_one_call_and_progress_adds_up(chained):
-    small = dict(n_robots=3, n_events=4, horizon_s=2.56)   # 40 steps: 4 segments of 10
-    config = mx.Config.reference(**small) if chained else mx.Config(**small)
+    config = mx.Config.reference(**SMALL) if chained else mx.Config(**SMALL)
     assert config.chain_runs == chained
     whole = mx.simulate(config, ["fig5b", "fig9a"], runs=3, seed=2)
     seen = []
@@ -49,7 +51,8 @@ def test_segmented_runs_equal_one_call_and_progress_adds_up(chained):
 
 
 def test_progress_without_segments_is_one_update_per_call():
-    config = mx.Config(horizon_s=2.0)
+    # calls of 6 runs of Config(**SMALL): the one-call program of the test above
     seen = []
-    mx.simulate(config, "fig3a", runs=4, batch=2, progress=seen.append, segments=1)
-    assert seen == [2, 2]
+    mx.simulate(mx.Config(**SMALL), ["fig5b", "fig9a"], runs=6, batch=6, progress=seen.append,
+                segments=1)
+    assert seen == [6, 6]
