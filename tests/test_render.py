@@ -141,10 +141,10 @@ def test_episode_video_gif(tmp_path):
 def test_episode_video_mp4(tmp_path, monkeypatch):
     """MP4 goes through ffmpeg: written when it is on PATH, else a ValueError saying so."""
     import shutil
-    c = C.replace(horizon_s=0.64)
+    c = C.replace(horizon_s=3.2)                     # the GIF test's program: 50 steps
     ro = mjxswarm.rollout(c, Params(), mjxswarm.run_key(0, 0, 0))
     if shutil.which("ffmpeg"):
-        path = render.episode_video(c, ro, tmp_path / "run.mp4", size=101)
+        path = render.episode_video(c, ro, tmp_path / "run.mp4", size=101, every=5)
         assert path.stat().st_size > 1000
     monkeypatch.setattr(render.shutil, "which", lambda name: None)
     with pytest.raises(ValueError, match="ffmpeg"):
@@ -152,14 +152,15 @@ def test_episode_video_mp4(tmp_path, monkeypatch):
 
 
 def test_render_command_line_writes_an_episode_gif(tmp_path, capsys):
-    """`python -m mjxswarm.render PRESET --seconds S -o FILE` (here in-process)."""
+    """`python -m mjxswarm.render PRESET --seconds S -o FILE` (here in-process; 3.2 s of
+    the default Config: the program of the GIF test above)."""
     from PIL import Image
     out = tmp_path / "episode.gif"
-    assert render.main(["fig9a", "--seconds", "1.28", "-o", str(out), "--size", "160"]) == 0
-    assert "fig9a, 1.28 s" in capsys.readouterr().out
+    assert render.main(["fig9a", "--seconds", "3.2", "-o", str(out), "--size", "160"]) == 0
+    assert "fig9a, 3.2 s" in capsys.readouterr().out
     with Image.open(out) as im:
-        assert im.n_frames == 20 and im.size == (160, 176)      # 20 steps of 64 ms
-    assert render.main(["fig9a", "--seconds", "1", "-o", str(tmp_path / "x.avi")]) == 2
+        assert im.n_frames == 50 and im.size == (160, 176)      # 50 steps of 64 ms
+    assert render.main(["fig9a", "--seconds", "3.2", "-o", str(tmp_path / "x.avi")]) == 2
     with pytest.raises(SystemExit):
         render.main(["fig99z"])
 
