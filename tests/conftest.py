@@ -30,7 +30,15 @@ if os.environ.get("MJXSWARM_TEST_CACHE", "1") != "0":
 # still computes its table in a process of its own without it, as users' programs are
 # compiled. Processes the tests start get it too (MJXSWARM_TEST_XLA_FLAGS, for the tests
 # that set XLA_FLAGS themselves).
+#
+# And XLA's CPU backend without its (MLIR) fusion emitters, the older elemental emitter
+# instead: about 30 % less CPU again for the same programs (the guard's mini-sweep 42.5 s
+# -> 29.5 s user at level 1, 2026-12-16, the 2-core CPU under load), and the stored guard
+# table bit for bit with both flags (0 of its cells different). MJXSWARM_TEST_FUSION_EMITTERS=1
+# keeps the emitters.
 TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={os.environ.get('MJXSWARM_TEST_XLA_LEVEL', '1')}"
+                  + ("" if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") == "1"
+                     else " --xla_cpu_use_fusion_emitters=false")
                   if os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0" else "")
 os.environ["MJXSWARM_TEST_XLA_FLAGS"] = TEST_XLA_FLAGS
 if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
