@@ -35,10 +35,28 @@ if os.environ.get("MJXSWARM_TEST_CACHE", "1") != "0":
 # instead: about 30 % less CPU again for the same programs (the guard's mini-sweep 42.5 s
 # -> 29.5 s user at level 1, 2026-12-16, the 2-core CPU under load), and the stored guard
 # table bit for bit with both flags (0 of its cells different). MJXSWARM_TEST_FUSION_EMITTERS=1
-# keeps the emitters.
+# keeps the emitters; an XLA that does not know the flag (older jaxlib: it would abort on
+# it) is asked once per session, in a small process, and keeps them too.
+_NO_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+
+
+def _xla_knows(flag: str) -> bool:
+    import subprocess
+    import sys
+    probe = "import jax.numpy as jnp; jnp.zeros(2).block_until_ready()"
+    env = {**os.environ, "XLA_FLAGS": flag}
+    try:
+        return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
+                              timeout=300).returncode == 0
+    except (OSError, subprocess.SubprocessError):
+        return False
+
+
+if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") not in ("0", "1"):
+    # asked once: pytest-xdist's workers inherit the answer
+    os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] = "0" if _xla_knows(_NO_EMITTERS) else "1"
 TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={os.environ.get('MJXSWARM_TEST_XLA_LEVEL', '1')}"
-                  + ("" if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") == "1"
-                     else " --xla_cpu_use_fusion_emitters=false")
+                  + ("" if os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] == "1" else f" {_NO_EMITTERS}")
                   if os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0" else "")
 os.environ["MJXSWARM_TEST_XLA_FLAGS"] = TEST_XLA_FLAGS
 if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
