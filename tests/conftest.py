@@ -124,19 +124,20 @@ if _CPU_REPORT:
 # handed out are short ones and both workers finish together (xdist's default order,
 # by the number of tests per file, left files of one or two long tests, e.g. the guard's
 # and the notebooks', for the end: a tail with one worker idle). CPU seconds per file,
-# rounded, from the meter above (MJXSWARM_TEST_CPU_REPORT, 2026-12-16, the 2-core CPU
-# under load); files not listed come after, in their usual order. Only the order changes:
-# a file's tests still run in one worker, in their order.
+# rounded, from the meter above (MJXSWARM_TEST_CPU_REPORT, 2026-12-16 23:10 UTC, git
+# 074def1, the 2-core CPU under load); files not listed come after, in their usual
+# order. Only the order changes: a file's tests still run in one worker, in their order.
 FILE_COST = {
-    "test_robustness.py": 110, "test_outputs.py": 105, "test_model_options.py": 85,
-    "test_extending.py": 85, "test_notebook.py": 75, "test_segments.py": 75,
-    "test_numerics.py": 70, "test_sim.py": 60, "test_neighbours.py": 60,
-    "test_pso_cli.py": 55, "test_pso_core.py": 55, "test_camera_kernel.py": 50,
-    "test_sweep_run.py": 45, "test_guard.py": 45, "test_render.py": 35,
-    "test_webots_kinematic.py": 30, "test_macro.py": 30, "test_tuners.py": 25,
-    "test_compile_cache.py": 25, "test_tuners_notebook.py": 20, "test_mjx.py": 20,
-    "test_camera.py": 18, "test_calibrate.py": 16, "test_ir.py": 14, "test_policy.py": 11,
-    "test_events.py": 11, "test_prng.py": 7, "test_controller.py": 6, "test_physics.py": 5,
+    "test_robustness.py": 77, "test_outputs.py": 72, "test_model_options.py": 50,
+    "test_numerics.py": 49, "test_segments.py": 48, "test_guard.py": 47,
+    "test_extending.py": 46, "test_notebook.py": 45, "test_pso_core.py": 44,
+    "test_sweep_run.py": 44, "test_neighbours.py": 41, "test_pso_cli.py": 35,
+    "test_camera_kernel.py": 35, "test_sim.py": 33, "test_webots_kinematic.py": 24,
+    "test_macro.py": 20, "test_tuners_notebook.py": 20, "test_tuners.py": 18,
+    "test_compile_cache.py": 18, "test_calibrate.py": 16, "test_camera.py": 12,
+    "test_mjx.py": 10, "test_policy.py": 9, "test_events.py": 9, "test_render.py": 8,
+    "test_controller.py": 8, "test_prng.py": 6, "test_ir.py": 5, "test_physics.py": 4,
+    "test_claims.py": 4,
 }
 
 
