@@ -52,7 +52,8 @@ def _xla_knows(flag: str) -> bool:
         return False
 
 
-if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") not in ("0", "1"):
+if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") not in ("0", "1") \
+        and os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0":
     # asked once: pytest-xdist's workers inherit the answer
     os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] = "0" if _xla_knows(_NO_EMITTERS) else "1"
 TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={os.environ.get('MJXSWARM_TEST_XLA_LEVEL', '1')}"
