@@ -30,7 +30,34 @@ if os.environ.get("MJXSWARM_TEST_CACHE", "1") != "0":
 # still computes its table in a process of its own without it, as users' programs are
 # compiled. Processes the tests start get it too (MJXSWARM_TEST_XLA_FLAGS, for the tests
 # that set XLA_FLAGS themselves).
+#
+# And XLA's CPU backend without its (MLIR) fusion emitters, the older elemental emitter
+# instead: about 30 % less CPU again for the same programs (the guard's mini-sweep 42.5 s
+# -> 29.5 s user at level 1, 2026-12-16, the 2-core CPU under load), and the stored guard
+# table bit for bit with both flags (0 of its cells different). MJXSWARM_TEST_FUSION_EMITTERS=1
+# keeps the emitters; an XLA that does not know the flag (older jaxlib: it would abort on
+# it) is asked once per session, in a small process, and keeps them too.
+_NO_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+
+
+def _xla_knows(flag: str) -> bool:
+    import subprocess
+    import sys
+    probe = "import jax.numpy as jnp; jnp.zeros(2).block_until_ready()"
+    env = {**os.environ, "XLA_FLAGS": flag}
+    try:
+        return subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
+                              timeout=300).returncode == 0
+    except (OSError, subprocess.SubprocessError):
+        return False
+
+
+if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") not in ("0", "1") \
+        and os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0":
+    # asked once: pytest-xdist's workers inherit the answer
+    os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] = "0" if _xla_knows(_NO_EMITTERS) else "1"
 TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={os.environ.get('MJXSWARM_TEST_XLA_LEVEL', '1')}"
+                  + ("" if os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] == "1" else f" {_NO_EMITTERS}")
                   if os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0" else "")
 os.environ["MJXSWARM_TEST_XLA_FLAGS"] = TEST_XLA_FLAGS
 if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
@@ -39,8 +66,9 @@ if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
 
 # MJXSWARM_TEST_CPU_REPORT=FILE: per test (its setup, call and teardown, so a module
 # fixture counts in the first test that uses it), the CPU seconds of the test process and
-# of the subprocesses it waited for, and the XLA compiles of the test process (count and
-# seconds), written to FILE (JSON lines, one file per xdist worker) to find what the
+# of the subprocesses it waited for, and the XLA compiles of the test process (count,
+# seconds, the functions of those of 2 s or more, loads from the persistent cache; and the
+# seconds tracing and lowering to XLA), written to FILE (JSON lines, one file per xdist worker) to find what the
 # suite's time goes to. Off by default.
 _CPU_REPORT = os.environ.get("MJXSWARM_TEST_CPU_REPORT")
 if _CPU_REPORT:
@@ -49,15 +77,27 @@ if _CPU_REPORT:
 
     import pytest
 
-    _compiles = [0, 0.0]
+    _compiles = [0, 0.0, 0.0]   # XLA compiles, their seconds, seconds tracing and lowering
+    _long: list = []        # (function, seconds) of each compile of 2 s or more
+    _hits = [0]             # programs loaded from the persistent compilation cache
 
-    def _on_compile(event, duration, **_):
+    def _on_compile(event, duration, fun_name="?", **_):
         if event == "/jax/core/compile/backend_compile_duration":
             _compiles[0] += 1
             _compiles[1] += duration
+            if duration >= 2.0:
+                _long.append((fun_name, round(duration, 1)))
+        elif event in ("/jax/core/compile/jaxpr_trace_duration",
+                       "/jax/core/compile/jaxpr_to_mlir_module_duration"):
+            _compiles[2] += duration
+
+    def _on_event(event, **_):
+        if event == "/jax/compilation_cache/cache_hits":
+            _hits[0] += 1
 
     import jax.monitoring
     jax.monitoring.register_event_duration_secs_listener(_on_compile)
+    jax.monitoring.register_event_listener(_on_event)
 
     def _cpu():
         s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -66,6 +106,8 @@ if _CPU_REPORT:
     @pytest.hookimpl(hookwrapper=True)
     def pytest_runtest_protocol(item, nextitem):
         (s0, c0), n0, t0 = _cpu(), list(_compiles), __import__("time").perf_counter()
+        h0 = _hits[0]
+        _long.clear()
         yield
         (s1, c1), t1 = _cpu(), __import__("time").perf_counter()
         worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
@@ -73,4 +115,35 @@ if _CPU_REPORT:
             f.write(json.dumps(dict(test=item.nodeid, cpu_s=round(s1 - s0, 3),
                                     children_cpu_s=round(c1 - c0, 3), wall_s=round(t1 - t0, 3),
                                     compiles=_compiles[0] - n0[0],
-                                    compile_s=round(_compiles[1] - n0[1], 3))) + "\n")
+                                    compile_s=round(_compiles[1] - n0[1], 3),
+                                    trace_s=round(_compiles[2] - n0[2], 3),
+                                    cache_hits=_hits[0] - h0, long_compiles=list(_long))) + "\n")
+
+
+# The order in which the two xdist workers take the test files (pyproject.toml: `--dist
+# loadfile --no-loadscope-reorder`): the most expensive first, so that the last files
+# handed out are short ones and both workers finish together (xdist's default order,
+# by the number of tests per file, left files of one or two long tests, e.g. the guard's
+# and the notebooks', for the end: a tail with one worker idle). CPU seconds per file,
+# rounded, from the meter above (MJXSWARM_TEST_CPU_REPORT, 2026-12-16 23:10 UTC, git
+# 074def1, the 2-core CPU under load); files not listed come after, in their usual
+# order. Only the order changes: a file's tests still run in one worker, in their order.
+FILE_COST = {
+    "test_robustness.py": 77, "test_outputs.py": 72, "test_model_options.py": 50,
+    "test_numerics.py": 49, "test_segments.py": 48, "test_guard.py": 47,
+    "test_extending.py": 46, "test_notebook.py": 45, "test_pso_core.py": 44,
+    "test_sweep_run.py": 44, "test_neighbours.py": 41, "test_pso_cli.py": 35,
+    "test_camera_kernel.py": 35, "test_sim.py": 33, "test_webots_kinematic.py": 24,
+    "test_macro.py": 20, "test_tuners_notebook.py": 20, "test_tuners.py": 18,
+    "test_compile_cache.py": 18, "test_calibrate.py": 16, "test_camera.py": 12,
+    "test_mjx.py": 10, "test_policy.py": 9, "test_events.py": 9, "test_render.py": 8,
+    "test_controller.py": 8, "test_prng.py": 6, "test_ir.py": 5, "test_physics.py": 4,
+    "test_claims.py": 4,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    files = {}
+    for item in items:
+        files.setdefault(item.path.name, len(files))
+    items.sort(key=lambda item: (-FILE_COST.get(item.path.name, 0), files[item.path.name]))
