@@ -65,8 +65,9 @@ CUSTOM = NOTEBOOK.parent / "custom_strategy.ipynb"
 
 
 def test_custom_strategy_notebook_writes_a_strategy_and_tunes_it(monkeypatch):
-    """notebooks/custom_strategy.ipynb (quick mode: 3 robots, 6 s): a response rule of its
-    own in Config, tuned by mjxswarm.pso.minimize over evaluate_fn, compared with 3a."""
+    """notebooks/custom_strategy.ipynb (quick mode: 3 robots, 20 s): a response rule of its
+    own in Config, tuned by mjxswarm.pso.minimize over evaluate_fn, compared with 3a, with
+    tasks done in the comparison (at 6 s no task could finish: S3 alone lasts 7.7 s)."""
     nb = nbformat.read(CUSTOM, as_version=4)
     assert all(not c.outputs for c in nb.cells if c.cell_type == "code")
     monkeypatch.setenv("MJXSWARM_NOTEBOOK_QUICK", "1")
@@ -81,3 +82,5 @@ def test_custom_strategy_notebook_writes_a_strategy_and_tunes_it(monkeypatch):
     theta, slope = float(found.group(1)), float(found.group(2))
     assert 3.0 <= theta <= 20.0 and 0.5 <= slope <= 20.0          # inside the search box
     assert "paired difference" in text and "n = 4" in text
+    rates = [float(x) for x in re.findall(r"N/T +(\S+) ± ", text)]
+    assert len(rates) == 2 and max(rates) > 0, text
