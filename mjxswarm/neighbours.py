@@ -42,12 +42,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import camera as _camera
-from .bitmask import ZERO, below
+from .bitmask import ZERO, below, low_bits
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config, Params
 from .execution import Plan
 from .geometry import ray_wall_distance
 from .state import S2, SimState
-from .numerics import chain_all, chain_any, chain_min, chain_or, ordered_sum
+from .numerics import chain_all, chain_any, chain_min, chain_or, materialise, ordered_sum
 
 # Where empty slots of a cell list point: a position far from everything (m).
 FAR = 1.0e4
@@ -123,7 +123,8 @@ def layout(config: Config, plan: Plan) -> Layout:
 
 
 class Table(NamedTuple):
-    slots: jax.Array      # (side * side, capacity) int32 object index, n where empty
+    slots: jax.Array      # (side * side + 1, capacity) int32 object index, n where empty;
+    #                       the last row: an empty cell, for neighbour cells off the grid
     overflow: jax.Array   # () int32 objects beyond a cell's capacity
 
 
@@ -135,20 +136,36 @@ def _cells(grid: Grid, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 def build(grid: Grid, xy: jax.Array) -> Table:
     """Cell lists of the objects at xy (N, 2): each cell's objects in increasing index
-    (a stable sort by cell), the first `capacity` of them kept, the rest counted."""
+    (one sort of the keys cell * 2^b + index, unique, so any sort is the stable sort by
+    cell), the first `capacity` of them kept, the rest counted."""
     n = xy.shape[0]
     ix, iy = _cells(grid, xy)
     cell = ix + grid.side * iy
     n_cells = grid.side * grid.side
-    order = jnp.argsort(cell, stable=True).astype(jnp.int32)
-    sorted_cell = cell[order]
+    b = max(1, (n - 1).bit_length())
+    if (n_cells << b) >= 2**31:
+        raise ValueError(f"a grid of {n_cells} cells for {n} objects does not fit the "
+                         "int32 sort key: allowed n_cells * 2^ceil(log2 n) < 2^31")
+    keys = jax.lax.sort((cell << b) + jnp.arange(n, dtype=jnp.int32))
+    order, sorted_cell = keys & ((1 << b) - 1), keys >> b
     count = jnp.zeros((n_cells,), jnp.int32).at[cell].add(1)
     start = jnp.cumsum(count) - count
     rank = jnp.arange(n, dtype=jnp.int32) - start[sorted_cell]
-    slots = jnp.full((n_cells, grid.capacity), n, jnp.int32).at[sorted_cell, rank].set(
+    slots = jnp.full((n_cells + 1, grid.capacity), n, jnp.int32).at[sorted_cell, rank].set(
         order, mode="drop")
     overflow = jnp.sum(jnp.maximum(count - grid.capacity, 0))
     return Table(slots, overflow.astype(jnp.int32))
+
+
+def _rows(grid: Grid, jx: jax.Array, jy: jax.Array) -> jax.Array:
+    """Row of the table for cell (jx, jy): the empty last row where it is off the grid."""
+    inside = (jx >= 0) & (jx < grid.side) & (jy >= 0) & (jy < grid.side)
+    return jnp.where(inside, jx + grid.side * jy, grid.side * grid.side)
+
+
+def _gather_rows(values: jax.Array, rows: jax.Array) -> jax.Array:
+    """values (cells + 1, cap) at rows (P, c): (P, c cap), one gather of whole rows."""
+    return values[rows].reshape(rows.shape[:-1] + (-1,))
 
 
 def candidates(grid: Grid, table: Table, points: jax.Array, n: int,
@@ -157,14 +174,9 @@ def candidates(grid: Grid, table: Table, points: jax.Array, n: int,
     in increasing index when `ordered` (empty slots, index n, last). Every object within
     `grid.reach` of a point is among them (unless its cell overflowed), each once."""
     ix, iy = _cells(grid, points)
-    parts = []
-    for dy in (-1, 0, 1):          # static: the 9 neighbour cells
-        for dx in (-1, 0, 1):
-            jx, jy = ix + dx, iy + dy
-            inside = (jx >= 0) & (jx < grid.side) & (jy >= 0) & (jy < grid.side)
-            c = jnp.clip(jx, 0, grid.side - 1) + grid.side * jnp.clip(jy, 0, grid.side - 1)
-            parts.append(jnp.where(inside[..., None], table.slots[c], n))
-    out = jnp.concatenate(parts, axis=-1)
+    rows = jnp.stack([_rows(grid, ix + dx, iy + dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)],
+                     axis=-1)   # static: the 9 neighbour cells
+    out = _gather_rows(table.slots, rows)
     return jnp.sort(out, axis=-1) if ordered else out
 
 
@@ -197,18 +209,17 @@ def _view_corner(config: Config, grid: Grid, pose: jax.Array) -> tuple[jax.Array
     return jnp.minimum(ix, max(grid.side - 2, 0)), jnp.minimum(iy, max(grid.side - 2, 0))
 
 
+def _block_rows(grid: Grid, corner) -> jax.Array:
+    """(R, 4) the table rows of the 2 x 2 cells from corner (ix, iy) (the empty row for
+    cells off the grid, where it has one cell per side)."""
+    ix, iy = corner
+    return jnp.stack([_rows(grid, ix + dx, iy + dy) for dy in (0, 1) for dx in (0, 1)], -1)
+
+
 def _block(grid: Grid, table: Table, corner, n: int) -> jax.Array:
     """(R, 4 capacity) the objects in the 2 x 2 cells from corner (ix, iy) (fewer cells
     where the grid has one cell per side)."""
-    ix, iy = corner
-    parts = []
-    for dy in (0, 1):
-        for dx in (0, 1):
-            jx, jy = ix + dx, iy + dy
-            inside = (jx < grid.side) & (jy < grid.side)
-            c = jnp.minimum(jx, grid.side - 1) + grid.side * jnp.minimum(jy, grid.side - 1)
-            parts.append(jnp.where(inside[..., None], table.slots[c], n))
-    return jnp.concatenate(parts, axis=-1)
+    return _gather_rows(table.slots, _block_rows(grid, corner))
 
 
 def close(grid: Grid, table: Table, points: jax.Array, n: int, ordered: bool = True) -> jax.Array:
@@ -226,16 +237,34 @@ def _pad(a: jax.Array, fill) -> jax.Array:
     return jnp.concatenate([a, jnp.full((1,) + a.shape[1:], fill, a.dtype)], axis=0)
 
 
+class Block(NamedTuple):
+    """Camera candidates: the objects of the 2 x 2 cells around each robot's view, with
+    their positions read from the cell lists' rows (row gathers, not one gather per
+    entry)."""
+    index: jax.Array    # (R, K) int32 object index, n where empty
+    x: jax.Array        # (R, K) m, FAR where empty
+    y: jax.Array
+
+
 class Neighbours(NamedTuple):
     """One step's neighbour tables (one arena)."""
     radio: jax.Array            # (R, 9 cap) robots within a cell of each robot, increasing index
     robots: jax.Array           # (R, 4 cap) robots within half a cell (IR, contacts)
     events: jax.Array           # (M, 4 cap) robots within half a cell of each event
     table: Table                # the robot grid (for the respawn's clearance)
-    cam_events: jax.Array | None   # (R, Ke) camera candidates: events
-    cam_robots: jax.Array | None   # (R, Kr) camera candidates: robots
+    cam_events: Block | None    # (R, Ke) camera candidates: events
+    cam_robots: Block | None    # (R, Kr) camera candidates: robots
     overflow: jax.Array         # () int32 dropped entries of this step's tables
     layout: Layout              # static
+
+
+def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
+    """The objects xy (N, 2) of the 2 x 2 cells from corner, with their positions (the
+    cell lists' positions, then whole rows of them gathered)."""
+    rows = _block_rows(grid, corner)
+    return Block(*(_gather_rows(v, rows) for v in
+                   (table.slots, _pad(xy[:, 0], FAR)[table.slots],
+                    _pad(xy[:, 1], FAR)[table.slots])))
 
 
 def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> Neighbours:
@@ -252,8 +281,8 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
         te = build(lay.camera_events, events_xy)
         tr = build(lay.camera_robots, xy)
         corner = _view_corner(config, lay.camera_events, pose)
-        cam_e = _block(lay.camera_events, te, corner, events_xy.shape[0])
-        cam_r = _block(lay.camera_robots, tr, corner, r)
+        cam_e = _camera_block(lay.camera_events, te, events_xy, corner)
+        cam_r = _camera_block(lay.camera_robots, tr, xy, corner)
         overflow = overflow + te.overflow + tr.overflow
     return Neighbours(radio, robots, ev, table, cam_e, cam_r, overflow, lay)
 
@@ -268,6 +297,8 @@ def ir_readings(config: Config, poses: jax.Array, cand: jax.Array) -> jax.Array:
     hc, hs = np.cos(IR_HEADINGS).astype(np.float32), np.sin(IR_HEADINGS).astype(np.float32)
     ux, uy = c * hc - s * hs, s * hc + c * hs                                   # (R, 8)
     origin = (poses[:, 0:1] + config.robot_radius * ux, poses[:, 1:2] + config.robot_radius * uy)
+    # computed once on CPUs: else each (ray, candidate) entry redoes them
+    ux, uy, *origin = materialise(ux, uy, *origin)
     cx = _pad(poses[:, 0], FAR)[cand][:, None, :]                               # (R, 1, K)
     cy = _pad(poses[:, 1], FAR)[cand][:, None, :]
     # geometry.ray_circle_distance with each robot's own centres
@@ -331,59 +362,116 @@ def comm_overflow(params: Params, lay: Layout, n_robots: int) -> jax.Array:
     return jnp.where(params.comm_range > lay.robots.reach, n_robots, 0).astype(jnp.int32)
 
 
+def _in_view(config: Config, fwd, left, dist2, radius) -> jax.Array:
+    """A superset of the objects (circles at camera-frame offsets fwd, left, squared
+    distance dist2, radius) that cover a pixel of the camera row within
+    Config.camera_range: near side within the range, and the circle within its radius of
+    the field of view's cone (|left| <= fwd tan(a) + r / cos(a) holds for every circle
+    meeting the cone, the apex's neighbourhood included), with margins for rounding; and
+    every circle within 2 r + 1 cm (span_pixels' edge cases for a camera almost touching
+    a circle)."""
+    a = config.camera_fov / 2
+    reach = (config.camera_range + radius) * (1 + 1e-4) + 1e-4
+    cone = jnp.abs(left) <= fwd * np.float32(math.tan(a) * (1 + 1e-4)) \
+        + radius * np.float32(1 / math.cos(a)) + 1e-4
+    return (dist2 <= reach * reach) & (cone | (dist2 <= (2 * radius + 0.01) ** 2))
+
+
+def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]:
+    """(R, keep) int32 the positions of the first `keep` True entries of the rows of the
+    masks (R, K_i) laid end to end (K = sum K_i), in increasing order, K where there are
+    fewer; and (R,) int32 the True entries beyond them. Through 32-bit words: each mask
+    packed into ceil(K_i / 32) words (the bits materialised first on CPUs, so that the
+    packing's reduction does not redo the masks' arithmetic), then `keep` rounds that
+    take each row's lowest set bit and clear it: no prefix sum (XLA's CPU backend runs it
+    as a quadratic reduce-window), no scatter, no concatenation."""
+    words, base = [], []
+    offset = 0
+    for mask in masks:
+        r, k = mask.shape
+        nw = -(-k // 32)
+        shift = np.uint32(1) << (np.arange(nw * 32, dtype=np.uint32) % 32)
+        bits = jnp.where(mask, shift[:k], np.uint32(0))
+        if nw * 32 > k:
+            bits = jnp.pad(bits, ((0, 0), (0, nw * 32 - k)))
+        packed = jnp.sum(materialise(bits).reshape(r, nw, 32), axis=-1, dtype=jnp.uint32)
+        words += [packed[:, w] for w in range(nw)]
+        base += [offset + 32 * w for w in range(nw)]
+        offset += k
+    r, total = words[0].shape[0], offset
+    count = sum(jax.lax.population_count(w).astype(jnp.int32) for w in words)
+    out = []
+    for _ in range(keep):          # static: the kept slots
+        pos = jnp.full((r,), total, jnp.int32)
+        which = jnp.full((r,), len(words), jnp.int32)
+        for w in range(len(words) - 1, -1, -1):   # the first word with a bit set wins
+            low = words[w] & (np.uint32(0) - words[w])
+            bit = jax.lax.population_count(low - np.uint32(1)).astype(jnp.int32)
+            nz = words[w] != 0
+            pos = jnp.where(nz, base[w] + bit, pos)
+            which = jnp.where(nz, w, which)
+        words = [jnp.where(which == w, words[w] & (words[w] - np.uint32(1)), words[w])
+                 for w in range(len(words))]
+        out.append(pos)
+    return jnp.stack(out, axis=-1), jnp.maximum(count - keep, 0)
+
+
 def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array,
-                 events_colour: jax.Array, cand_e: jax.Array,
-                 cand_r: jax.Array) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+                 events_colour: jax.Array, cand_e: Block,
+                 cand_r: Block) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
     """`camera.arena_camera_masks` from the camera candidates: ((lo, hi) each (R, C),
     dropped (R,) int32, each robot's objects in view beyond the `camera_keep` kept; a
-    view with none dropped is exact)."""
-    m, r = events_xy.shape[0], pose.shape[0]
-    ke, kr = cand_e.shape[1], cand_r.shape[1]
-    cx = jnp.concatenate([_pad(events_xy[:, 0], FAR)[cand_e], _pad(pose[:, 0], FAR)[cand_r]], -1)
-    cy = jnp.concatenate([_pad(events_xy[:, 1], FAR)[cand_e], _pad(pose[:, 1], FAR)[cand_r]], -1)
-    radius = np.concatenate([np.full(ke, config.event_radius),
-                             np.full(kr, config.robot_radius)]).astype(np.float32)
-    top = np.concatenate([np.full(ke, config.event_height),
-                          np.full(kr, config.robot_height)]).astype(np.float32)
-    label = jnp.concatenate([_pad(jnp.asarray(events_colour, jnp.int32), 0)[cand_e] + 1,
-                             jnp.zeros((r, kr), jnp.int32)], -1)                 # (R, K)
-    valid = jnp.concatenate([cand_e < m, cand_r < r], -1)
-    c, s = jnp.cos(pose[:, 2:3]), jnp.sin(pose[:, 2:3])
-    circles = _camera.circles_seen_from(config, pose[:, 0:1], pose[:, 1:2], c, s, cx, cy, radius)
-    is_event = np.arange(ke + kr) < ke
-    inside_event = circles[5] & is_event
-    own = (cx - pose[:, 0:1]) ** 2 + (cy - pose[:, 1:2]) ** 2
-    is_self = ~is_event & (own < config.robot_radius**2)
-    excluded = inside_event | is_self | ~valid | (circles[4] > config.camera_range)
-    seen, key = _camera.object_keys(config, circles, top, label, excluded)        # (R, K)
-    first, last = _camera.span_pixels(config, circles, radius)
-    useful = seen & (first <= last)          # covers at least one pixel of the row
-    # The useful objects moved to the front, in slot order (a prefix sum and one scatter
-    # of their slot numbers, then gathers: no sort, which XLA's CPU backend runs slowly,
-    # and one scatter, not one per field); beyond `keep` they are dropped and counted.
-    keep = lay.camera_keep
-    k = ke + kr
-    pos = jnp.cumsum(useful.astype(jnp.int32), axis=-1) - 1                      # (R, K)
-    dest = jnp.where(useful & (pos < keep), pos, keep)
-    rows = jnp.arange(r)[:, None]
-    slot = jnp.full((r, keep), k, jnp.int32).at[rows, dest].set(
-        jnp.broadcast_to(jnp.arange(k, dtype=jnp.int32), (r, k)), mode="drop")   # (R, keep)
+    view with none dropped is exact).
 
-    def compact(v, fill):
-        padded = jnp.concatenate([v, jnp.full((r, 1), fill, v.dtype)], axis=-1)  # slot k: empty
-        return jnp.take_along_axis(padded, slot, axis=-1)
-    dropped = jnp.maximum(pos[:, -1] + 1 - keep, 0)                              # (R,)
-    key = compact(key, _camera._NO_HIT)
-    first, last = compact(first, 1), compact(last, 0)
-    label = compact(label, 0)
-    shown = key != _camera._NO_HIT
-    cover = jnp.where(shown[..., None], below(last + 1) & ~below(first), ZERO)   # (R, K, 2)
-    nearer = key[..., :, None] < key[..., None, :]                              # (R, Kj, Kk)
-    hidden = chain_or(jnp.where(nearer[..., None], cover[..., :, None, :], ZERO), axis=-3)
-    visible = cover & ~hidden
-    colour = label[:, None, :] == jnp.arange(1, config.n_colours + 1)[:, None]   # (R, C, K)
-    word = chain_or(jnp.where(colour[..., None], visible[:, None, :, :], ZERO), axis=-2)
-    return (word[..., 0], word[..., 1]), dropped.astype(jnp.int32)
+    A cheap test (`_in_view`: a superset of the objects that cover a pixel) over the
+    candidates, the first `camera_keep` passing it kept (`first_bits`), and the exact
+    camera among those: objects that cover no pixel can neither show nor hide anything.
+    An object beyond the kept ones is counted even where the exact test would not have
+    kept it (counted too often, never too rarely)."""
+    m, r = events_xy.shape[0], pose.shape[0]
+    ke, kr = cand_e.index.shape[1], cand_r.index.shape[1]
+    k = ke + kr
+    # computed once on CPUs: else each candidate's entry redoes the cosine and sine
+    c, s = materialise(jnp.cos(pose[:, 2:3]), jnp.sin(pose[:, 2:3]))
+
+    def rough(block, radius, real):
+        fwd, left, dist2, _, _, _ = _camera.circles_seen_from(
+            config, pose[:, 0:1], pose[:, 1:2], c, s, block.x, block.y, radius)
+        return _in_view(config, fwd, left, dist2, radius) & real
+    slot, dropped = first_bits(
+        [rough(cand_e, np.float32(config.event_radius), cand_e.index < m),
+         rough(cand_r, np.float32(config.robot_radius),
+               (cand_r.index < r) & (cand_r.index != jnp.arange(r)[:, None]))],
+        lay.camera_keep)                                                         # (R, L)
+    event = slot < ke
+    robot = (slot >= ke) & (slot < k)
+
+    def take(name, fill):
+        e = jnp.take_along_axis(getattr(cand_e, name), jnp.minimum(slot, ke - 1), axis=-1)
+        o = jnp.take_along_axis(getattr(cand_r, name), jnp.clip(slot - ke, 0, kr - 1), axis=-1)
+        return jnp.where(event, e, jnp.where(robot, o, fill))
+    sx, sy, obj = take("x", FAR), take("y", FAR), take("index", m)
+    radius = jnp.where(event, np.float32(config.event_radius), np.float32(config.robot_radius))
+    top = jnp.where(event, np.float32(config.event_height), np.float32(config.robot_height))
+    label = jnp.where(event, _pad(jnp.asarray(events_colour, jnp.int32), -1)[
+        jnp.where(event, obj, m)] + 1, 0)
+    circles = _camera.circles_seen_from(config, pose[:, 0:1], pose[:, 1:2], c, s, sx, sy, radius)
+    own = (sx - pose[:, 0:1]) ** 2 + (sy - pose[:, 1:2]) ** 2
+    is_self = robot & (own < config.robot_radius**2)
+    excluded = (circles[5] & event) | is_self | ~(event | robot) \
+        | (circles[4] > config.camera_range)
+    seen, key = _camera.object_keys(config, circles, top, label, excluded)        # (R, L)
+    first, last = _camera.span_pixels(config, circles, radius)
+    key, start, stop = materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
+    nearer = key[..., None, :] < key[..., :, None]          # (R, Lk, Lj): j nearer than k
+    colour = label[:, None, :] == jnp.arange(1, config.n_colours + 1)[:, None]   # (R, C, L)
+    out = []
+    for offset in (0, 32):   # the mask's low and high words; ORs: exact in any order
+        word = low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+        hidden = chain_or(jnp.where(nearer, word[..., None, :], ZERO), axis=-1)
+        visible = word & ~hidden
+        out.append(chain_or(jnp.where(colour, visible[..., None, :], ZERO), axis=-1))
+    return (out[0], out[1]), dropped.astype(jnp.int32)
 
 
 # ---------------------------------------------------------------- act and physics
