@@ -35,7 +35,8 @@ platform's default plan is fixed, so a platform's results do not change.
                 the metric `neighbour_overflow`. plan_for picks "grid" from
                 GRID_MIN_ROBOTS robots per arena.
     cell_capacity  objects per grid cell (0: from the density, neighbours._capacity).
-    camera_candidates  nearest objects in view kept per robot by the grid camera (0: 24).
+    camera_candidates  objects in view kept per robot by the grid camera (0: 16).
+    radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
     comm_reach  the largest Params.comm_range (m) the robot grid serves (cells at least
                 this wide); a larger range is counted as overflow.
 
@@ -128,6 +129,7 @@ class Plan:
     neighbours: str = "all_pairs"
     cell_capacity: int = 0
     camera_candidates: int = 0
+    radio_candidates: int = 0
     comm_reach: float = 0.4
     rng: str = "jax"
 
@@ -137,7 +139,7 @@ class Plan:
         if self.neighbours not in NEIGHBOURS:
             raise ValueError(f"Plan.neighbours={self.neighbours!r} is not allowed: one of "
                              f"{NEIGHBOURS}")
-        for name in ("cell_capacity", "camera_candidates"):
+        for name in ("cell_capacity", "camera_candidates", "radio_candidates"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise ValueError(f"Plan.{name}={v!r} is out of range: an integer >= 0 "

@@ -85,6 +85,7 @@ def _capacity(count: int, extent: float, cell: float, cap: int) -> int:
 
 class Layout(NamedTuple):
     robots: Grid            # IR, reception, contacts, events
+    radio_keep: int         # robots within the radio's reach kept per robot
     camera_robots: Grid | None
     camera_events: Grid | None
     camera_keep: int        # nearest objects in view kept per robot
@@ -119,7 +120,8 @@ def layout(config: Config, plan: Plan) -> Layout:
                                                            plan.cell_capacity))
         slots = 4 * (cam_e.capacity + cam_r.capacity)
         keep = min(slots, plan.camera_candidates or 16)
-    return Layout(robots, cam_r, cam_e, keep)
+    radio = min(9 * robots.capacity, plan.radio_candidates or 16)
+    return Layout(robots, radio, cam_r, cam_e, keep)
 
 
 class Table(NamedTuple):
@@ -222,14 +224,27 @@ def _block(grid: Grid, table: Table, corner, n: int) -> jax.Array:
     return _gather_rows(table.slots, _block_rows(grid, corner))
 
 
+def _close_rows(grid: Grid, points: jax.Array) -> jax.Array:
+    """(P, 4) the table rows of the 2 x 2 cells nearest each point (P, 2)."""
+    frac = (points + grid.half) / grid.cell - 0.5
+    start = jnp.clip(jnp.floor(frac).astype(jnp.int32), 0, max(grid.side - 2, 0))
+    return _block_rows(grid, (start[..., 0], start[..., 1]))
+
+
 def close(grid: Grid, table: Table, points: jax.Array, n: int, ordered: bool = True) -> jax.Array:
     """(P, 4 capacity) the objects in the 2 x 2 cells nearest each point: every object
     within half a cell of it (unless its cell overflowed), each once; in increasing
     index when `ordered`."""
-    frac = (points + grid.half) / grid.cell - 0.5
-    start = jnp.clip(jnp.floor(frac).astype(jnp.int32), 0, max(grid.side - 2, 0))
-    out = _block(grid, table, (start[..., 0], start[..., 1]), n)
+    out = _gather_rows(table.slots, _close_rows(grid, points))
     return jnp.sort(out, axis=-1) if ordered else out
+
+
+def cell_values(table: Table, v: jax.Array, fill) -> jax.Array:
+    """(cells + 1, capacity) the values v (N,) of the objects in each cell's slots,
+    `fill` in empty ones: whole rows of it are then gathered (`_gather_rows`) rather
+    than one value per candidate (XLA's CPU backend runs a gather fused into its
+    consumer one element at a time)."""
+    return _pad(v, fill)[table.slots]
 
 
 def _pad(a: jax.Array, fill) -> jax.Array:
@@ -267,15 +282,58 @@ def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
                     _pad(xy[:, 1], FAR)[table.slots])))
 
 
+def _network(size: int) -> list[tuple[int, int]]:
+    """Batcher's odd-even merge sort as compare-exchange pairs (i < j) for `size` entries
+    (a power of two's pairs, those beyond size dropped: they compare with +inf)."""
+    n = 1 << max(0, (size - 1).bit_length())
+    pairs = []
+    p = 1
+    while p < n:
+        k = p
+        while k >= 1:
+            for j in range(k % p, n - k, 2 * k):
+                for i in range(min(k, n - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p):
+                        pairs.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return [(i, j) for i, j in pairs if j < size]
+
+
+def _radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(R, radio_keep) each robot's other robots within the radio's reach, in increasing
+    index (n where empty: last), and (R,) those beyond the kept ones. Of the 3 x 3 cells'
+    robots, the first radio_keep within reach (`first_bits`), then sorted by index by a
+    sorting network (elementwise min and max: no sort op, which XLA's CPU backend runs
+    as a slow library call per row)."""
+    n = xy.shape[0]
+    grid = lay.robots
+    ix, iy = _cells(grid, xy)
+    rows = jnp.stack([_rows(grid, ix + dx, iy + dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)],
+                     axis=-1)
+    index = _gather_rows(table.slots, rows)                                      # (R, 9 cap)
+    dx = xy[:, 0:1] - _gather_rows(cell_values(table, xy[:, 0], FAR), rows)
+    dy = xy[:, 1:2] - _gather_rows(cell_values(table, xy[:, 1], FAR), rows)
+    reach = (grid.reach * (1 + 1e-4)) ** 2
+    within = (dx * dx + dy * dy <= reach) & (index != jnp.arange(n)[:, None]) & (index < n)
+    slot, dropped = first_bits([within], lay.radio_keep)
+    padded = jnp.concatenate([index, jnp.full((n, 1), n, jnp.int32)], axis=-1)
+    flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * padded.shape[1] + slot).reshape(-1)
+    cols = list(padded.reshape(-1)[flat].reshape(n, -1).T)                      # keep x (R,)
+    for i, j in _network(len(cols)):     # static: the network's compare-exchanges
+        cols[i], cols[j] = jnp.minimum(cols[i], cols[j]), jnp.maximum(cols[i], cols[j])
+    return jnp.stack(cols, axis=-1), dropped
+
+
 def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> Neighbours:
     """The step's neighbour tables from the poses (R, 3) and events (M, 2) at its start."""
     r = pose.shape[0]
     xy = pose[:, :2]
     table = build(lay.robots, xy)
-    radio = candidates(lay.robots, table, xy, r)
+    radio, dropped = _radio(lay, table, xy)
     robots = close(lay.robots, table, xy, r, ordered=False)
     ev = close(lay.robots, table, events_xy, r, ordered=False)
-    overflow = table.overflow
+    overflow = table.overflow + jnp.sum(dropped)
     cam_e = cam_r = None
     if lay.camera_events is not None:
         te = build(lay.camera_events, events_xy)
@@ -515,14 +573,15 @@ def clear_of_robots(config: Config, lay: Layout, table: Table, positions: jax.Ar
                     x: jax.Array, y: jax.Array) -> jax.Array:
     """Respawn candidates (M, K) clear of every robot's contact disc, over the robots
     in the grid cells around each candidate (robots at `positions`, the table built at
-    the step's start: they moved far less than a cell since)."""
-    n = positions.shape[0]
+    the step's start: they moved far less than a cell since; empty slots hold FAR)."""
     pts = jnp.stack([x, y], axis=-1)                                             # (M, K, 2)
-    cand = close(lay.robots, table, pts.reshape(-1, 2), n, ordered=False)
-    cand = cand.reshape(x.shape + (cand.shape[-1],))                             # (M, K, J)
-    d2 = (x[..., None] - _pad(positions[:, 0], FAR)[cand]) ** 2 + \
-        (y[..., None] - _pad(positions[:, 1], FAR)[cand]) ** 2
-    return chain_all((d2 >= config.contact_distance**2) | (cand >= n), axis=-1)
+    rows = _close_rows(lay.robots, pts.reshape(-1, 2))
+
+    def near_values(v):
+        return _gather_rows(cell_values(table, v, FAR), rows).reshape(x.shape + (-1,))
+    d2 = (x[..., None] - near_values(positions[:, 0])) ** 2 + \
+        (y[..., None] - near_values(positions[:, 1])) ** 2                      # (M, K, J)
+    return chain_all(d2 >= config.contact_distance**2, axis=-1)
 
 
 def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
