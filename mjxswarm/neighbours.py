@@ -243,8 +243,9 @@ def cell_values(table: Table, v: jax.Array, fill) -> jax.Array:
     """(cells + 1, capacity) the values v (N,) of the objects in each cell's slots,
     `fill` in empty ones: whole rows of it are then gathered (`_gather_rows`) rather
     than one value per candidate (XLA's CPU backend runs a gather fused into its
-    consumer one element at a time)."""
-    return _pad(v, fill)[table.slots]
+    consumer one element at a time). Materialised on CPUs (else each consumer's entry
+    redoes this gather too)."""
+    return materialise(_pad(v, fill)[table.slots])
 
 
 def _pad(a: jax.Array, fill) -> jax.Array:
@@ -278,8 +279,8 @@ def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
     cell lists' positions, then whole rows of them gathered)."""
     rows = _block_rows(grid, corner)
     return Block(*(_gather_rows(v, rows) for v in
-                   (table.slots, _pad(xy[:, 0], FAR)[table.slots],
-                    _pad(xy[:, 1], FAR)[table.slots])))
+                   (table.slots, cell_values(table, xy[:, 0], FAR),
+                    cell_values(table, xy[:, 1], FAR))))
 
 
 def _network(size: int) -> list[tuple[int, int]]:
@@ -504,9 +505,11 @@ def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Ar
     event = slot < ke
     robot = (slot >= ke) & (slot < k)
 
-    def take(name, fill):
-        e = jnp.take_along_axis(getattr(cand_e, name), jnp.minimum(slot, ke - 1), axis=-1)
-        o = jnp.take_along_axis(getattr(cand_r, name), jnp.clip(slot - ke, 0, kr - 1), axis=-1)
+    rows = jnp.arange(r, dtype=jnp.int32)[:, None]
+
+    def take(name, fill):   # flat gathers: take_along_axis's index pairs cost more on CPUs
+        e = getattr(cand_e, name).reshape(-1)[rows * ke + jnp.minimum(slot, ke - 1)]
+        o = getattr(cand_r, name).reshape(-1)[rows * kr + jnp.clip(slot - ke, 0, kr - 1)]
         return jnp.where(event, e, jnp.where(robot, o, fill))
     sx, sy, obj = take("x", FAR), take("y", FAR), take("index", m)
     radius = jnp.where(event, np.float32(config.event_radius), np.float32(config.robot_radius))
@@ -574,6 +577,7 @@ def clear_of_robots(config: Config, lay: Layout, table: Table, positions: jax.Ar
     """Respawn candidates (M, K) clear of every robot's contact disc, over the robots
     in the grid cells around each candidate (robots at `positions`, the table built at
     the step's start: they moved far less than a cell since; empty slots hold FAR)."""
+    x, y = materialise(x, y)     # CPUs: else each (candidate, robot) entry redoes them
     pts = jnp.stack([x, y], axis=-1)                                             # (M, K, 2)
     rows = _close_rows(lay.robots, pts.reshape(-1, 2))
 
