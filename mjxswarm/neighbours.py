@@ -320,10 +320,40 @@ def _radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Arr
     slot, dropped = first_bits([within], lay.radio_keep)
     padded = jnp.concatenate([index, jnp.full((n, 1), n, jnp.int32)], axis=-1)
     flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * padded.shape[1] + slot).reshape(-1)
-    cols = list(padded.reshape(-1)[flat].reshape(n, -1).T)                      # keep x (R,)
-    for i, j in _network(len(cols)):     # static: the network's compare-exchanges
-        cols[i], cols[j] = jnp.minimum(cols[i], cols[j]), jnp.maximum(cols[i], cols[j])
-    return jnp.stack(cols, axis=-1), dropped
+    return sort_rows(padded.reshape(-1)[flat].reshape(n, -1)), dropped
+
+
+def _layers(pairs: list[tuple[int, int]]) -> list[list[tuple[int, int]]]:
+    """The network's compare-exchanges in layers of disjoint pairs, in order."""
+    layers, busy = [], []
+    for i, j in pairs:
+        at = 0
+        for k in range(len(layers) - 1, -1, -1):   # after the last layer touching i or j
+            if i in busy[k] or j in busy[k]:
+                at = k + 1
+                break
+        if at == len(layers):
+            layers.append([]), busy.append(set())
+        layers[at].append((i, j)), busy[at].update((i, j))
+    return layers
+
+
+def sort_rows(x: jax.Array) -> jax.Array:
+    """x (R, L) with each row sorted ascending, by a sorting network applied one layer of
+    disjoint compare-exchanges at a time (a min, a max and a static permutation per
+    layer: few ops, so little compile time; no sort op)."""
+    size = x.shape[-1]
+    for layer in _layers(_network(size)):
+        lo = np.array([i for i, _ in layer]), np.array([j for _, j in layer])
+        a, b = x[:, lo[0]], x[:, lo[1]]
+        merged = jnp.concatenate([jnp.minimum(a, b), jnp.maximum(a, b)], axis=-1)
+        rest = np.setdiff1d(np.arange(size), np.concatenate(lo))
+        src = np.empty(size, np.int64)
+        src[lo[0]] = np.arange(len(layer))
+        src[lo[1]] = len(layer) + np.arange(len(layer))
+        src[rest] = 2 * len(layer) + np.arange(len(rest))
+        x = jnp.concatenate([merged, x[:, rest]], axis=-1)[:, src]
+    return x
 
 
 def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> Neighbours:
@@ -454,24 +484,24 @@ def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]
         if nw * 32 > k:
             bits = jnp.pad(bits, ((0, 0), (0, nw * 32 - k)))
         packed = jnp.sum(materialise(bits).reshape(r, nw, 32), axis=-1, dtype=jnp.uint32)
-        words += [packed[:, w] for w in range(nw)]
+        words.append(packed)
         base += [offset + 32 * w for w in range(nw)]
         offset += k
-    r, total = words[0].shape[0], offset
-    count = sum(jax.lax.population_count(w).astype(jnp.int32) for w in words)
+    total = offset
+    words = jnp.concatenate(words, axis=-1)                                      # (R, W)
+    base = np.asarray(base + [total], np.int32)
+    count = jnp.sum(jax.lax.population_count(words).astype(jnp.int32), axis=-1)
+    lane = np.arange(words.shape[1], dtype=np.int32)
     out = []
-    for _ in range(keep):          # static: the kept slots
-        pos = jnp.full((r,), total, jnp.int32)
-        which = jnp.full((r,), len(words), jnp.int32)
-        for w in range(len(words) - 1, -1, -1):   # the first word with a bit set wins
-            low = words[w] & (np.uint32(0) - words[w])
-            bit = jax.lax.population_count(low - np.uint32(1)).astype(jnp.int32)
-            nz = words[w] != 0
-            pos = jnp.where(nz, base[w] + bit, pos)
-            which = jnp.where(nz, w, which)
-        words = [jnp.where(which == w, words[w] & (words[w] - np.uint32(1)), words[w])
-                 for w in range(len(words))]
-        out.append(pos)
+    for _ in range(keep):          # static: the kept slots, each a few ops on (R, W)
+        nz = words != 0
+        which = jnp.min(jnp.where(nz, lane, words.shape[1]), axis=-1)            # first word set
+        here = lane == which[:, None]
+        word = jnp.max(jnp.where(here, words, np.uint32(0)), axis=-1)
+        bit = jax.lax.population_count((word & (np.uint32(0) - word)) - np.uint32(1))
+        start = jnp.max(jnp.where(here, base[:-1], 0), axis=-1)                  # its slot 0
+        out.append(jnp.where(word != 0, start + bit.astype(jnp.int32), total))
+        words = jnp.where(here, words & (words - np.uint32(1)), words)
     return jnp.stack(out, axis=-1), jnp.maximum(count - keep, 0)
 
 

@@ -277,3 +277,42 @@ def test_program_outputs_do_not_grow_with_the_robot_count():
         assert list(cols) == list(metrics.metric_names(config)) + (
             [metrics.OVERFLOW] if n == 50 else [])
     assert set(outs[50]) - set(outs[5]) == {metrics.OVERFLOW}   # the grid's count only
+
+
+def test_first_bits_takes_the_first_set_entries_and_counts_the_rest():
+    rng = np.random.default_rng(11)
+    masks = [rng.uniform(size=(64, 70)) < 0.1, rng.uniform(size=(64, 5)) < 0.5]
+    with execution.active(GRID):
+        slot, beyond = jax.jit(lambda a, b: neighbours.first_bits([a, b], 6))(*masks)
+    whole = np.concatenate(masks, axis=1)
+    for row, s, d in zip(whole, np.asarray(slot), np.asarray(beyond)):
+        on = np.flatnonzero(row)
+        assert s.tolist() == (on[:6].tolist() + [whole.shape[1]] * 6)[:6]
+        assert d == max(len(on) - 6, 0)
+
+
+def test_sorting_network_sorts():
+    for size in (1, 2, 3, 7, 16, 24):
+        net = neighbours._network(size)
+        for a in np.random.default_rng(size).integers(0, 9, (200, size)):
+            a = a.tolist()
+            for i, j in net:
+                a[i], a[j] = min(a[i], a[j]), max(a[i], a[j])
+            assert a == sorted(a)
+
+
+def test_radio_beyond_its_candidates_counts_the_drops():
+    pose, ev, _ = _scenes(12, 6, crowd=0.9)
+    tight = GRID.replace(radio_candidates=3)
+    lay = neighbours.layout(CONFIG, tight)
+    with execution.active(tight):
+        radios, overflows = jax.jit(jax.vmap(lambda p, e: (
+            lambda near: (near.radio, near.overflow))(neighbours.find(CONFIG, lay, p, e))))(pose, ev)
+    for p, radio, overflow in zip(np.asarray(pose), np.asarray(radios), np.asarray(overflows)):
+        d = np.linalg.norm(p[:, None, :2] - p[None, :, :2], axis=-1)
+        within = (d <= lay.robots.reach) & ~np.eye(N_ROBOTS, dtype=bool)
+        assert overflow == np.maximum(within.sum(1) - 3, 0).sum() > 0
+        for i in range(N_ROBOTS):   # the kept ones: within reach, increasing index
+            kept = radio[i][radio[i] < N_ROBOTS]
+            assert len(kept) == min(within[i].sum(), 3) and np.all(np.diff(kept) > 0)
+            assert within[i][kept].all()
