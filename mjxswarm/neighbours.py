@@ -283,24 +283,6 @@ def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
                     cell_values(table, xy[:, 1], FAR))))
 
 
-def _network(size: int) -> list[tuple[int, int]]:
-    """Batcher's odd-even merge sort as compare-exchange pairs (i < j) for `size` entries
-    (a power of two's pairs, those beyond size dropped: they compare with +inf)."""
-    n = 1 << max(0, (size - 1).bit_length())
-    pairs = []
-    p = 1
-    while p < n:
-        k = p
-        while k >= 1:
-            for j in range(k % p, n - k, 2 * k):
-                for i in range(min(k, n - j - k)):
-                    if (i + j) // (2 * p) == (i + j + k) // (2 * p):
-                        pairs.append((i + j, i + j + k))
-            k //= 2
-        p *= 2
-    return [(i, j) for i, j in pairs if j < size]
-
-
 def _radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(R, radio_keep) each robot's other robots within the radio's reach, in increasing
     index (n where empty: last), and (R,) those beyond the kept ones. Of the 3 x 3 cells'
@@ -323,37 +305,17 @@ def _radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Arr
     return sort_rows(padded.reshape(-1)[flat].reshape(n, -1)), dropped
 
 
-def _layers(pairs: list[tuple[int, int]]) -> list[list[tuple[int, int]]]:
-    """The network's compare-exchanges in layers of disjoint pairs, in order."""
-    layers, busy = [], []
-    for i, j in pairs:
-        at = 0
-        for k in range(len(layers) - 1, -1, -1):   # after the last layer touching i or j
-            if i in busy[k] or j in busy[k]:
-                at = k + 1
-                break
-        if at == len(layers):
-            layers.append([]), busy.append(set())
-        layers[at].append((i, j)), busy[at].update((i, j))
-    return layers
-
-
 def sort_rows(x: jax.Array) -> jax.Array:
-    """x (R, L) with each row sorted ascending, by a sorting network applied one layer of
-    disjoint compare-exchanges at a time (a min, a max and a static permutation per
-    layer: few ops, so little compile time; no sort op)."""
+    """x (R, L) int32 with each row sorted ascending, by ranks (an entry's rank: the
+    entries below it, and equal ones before it) and a select per output: (R, L, L)
+    compares, few ops (compile time), no sort op (XLA's CPU backend runs it as a library
+    call per row)."""
     size = x.shape[-1]
-    for layer in _layers(_network(size)):
-        lo = np.array([i for i, _ in layer]), np.array([j for _, j in layer])
-        a, b = x[:, lo[0]], x[:, lo[1]]
-        merged = jnp.concatenate([jnp.minimum(a, b), jnp.maximum(a, b)], axis=-1)
-        rest = np.setdiff1d(np.arange(size), np.concatenate(lo))
-        src = np.empty(size, np.int64)
-        src[lo[0]] = np.arange(len(layer))
-        src[lo[1]] = len(layer) + np.arange(len(layer))
-        src[rest] = 2 * len(layer) + np.arange(len(rest))
-        x = jnp.concatenate([merged, x[:, rest]], axis=-1)[:, src]
-    return x
+    a, b = x[:, :, None], x[:, None, :]                          # (R, k, j)
+    earlier = np.arange(size)[None, :] < np.arange(size)[:, None]
+    rank = jnp.sum((b < a) | ((b == a) & earlier), axis=-1, dtype=jnp.int32)    # (R, L)
+    at = rank[:, None, :] == np.arange(size, dtype=np.int32)[:, None]           # (R, out, k)
+    return jnp.max(jnp.where(at, x[:, None, :], jnp.iinfo(jnp.int32).min), axis=-1)
 
 
 def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> Neighbours:
@@ -471,9 +433,10 @@ def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]
     masks (R, K_i) laid end to end (K = sum K_i), in increasing order, K where there are
     fewer; and (R,) int32 the True entries beyond them. Through 32-bit words: each mask
     packed into ceil(K_i / 32) words (the bits materialised first on CPUs, so that the
-    packing's reduction does not redo the masks' arithmetic), then `keep` rounds that
-    take each row's lowest set bit and clear it: no prefix sum (XLA's CPU backend runs it
-    as a quadratic reduce-window), no scatter, no concatenation."""
+    packing's reduction does not redo the masks' arithmetic); output j is the t-th set bit
+    of the word whose prefix count brackets j, found by a binary search of popcounts, for
+    all j at once: no prefix sum over K (XLA's CPU backend runs it as a quadratic
+    reduce-window), no scatter, no sort, and few ops (compile time)."""
     words, base = [], []
     offset = 0
     for mask in masks:
@@ -489,20 +452,28 @@ def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]
         offset += k
     total = offset
     words = jnp.concatenate(words, axis=-1)                                      # (R, W)
-    base = np.asarray(base + [total], np.int32)
-    count = jnp.sum(jax.lax.population_count(words).astype(jnp.int32), axis=-1)
-    lane = np.arange(words.shape[1], dtype=np.int32)
-    out = []
-    for _ in range(keep):          # static: the kept slots, each a few ops on (R, W)
-        nz = words != 0
-        which = jnp.min(jnp.where(nz, lane, words.shape[1]), axis=-1)            # first word set
-        here = lane == which[:, None]
-        word = jnp.max(jnp.where(here, words, np.uint32(0)), axis=-1)
-        bit = jax.lax.population_count((word & (np.uint32(0) - word)) - np.uint32(1))
-        start = jnp.max(jnp.where(here, base[:-1], 0), axis=-1)                  # its slot 0
-        out.append(jnp.where(word != 0, start + bit.astype(jnp.int32), total))
-        words = jnp.where(here, words & (words - np.uint32(1)), words)
-    return jnp.stack(out, axis=-1), jnp.maximum(count - keep, 0)
+    nw = words.shape[1]
+    ones = jax.lax.population_count(words).astype(jnp.int32)
+    before = [jnp.zeros_like(ones[:, 0])]
+    for w in range(nw):            # static: the words' prefix counts (W is a handful)
+        before.append(before[-1] + ones[:, w])
+    count = before[-1]
+    before = jnp.stack(before[:-1], axis=-1)                                     # (R, W)
+    # output j lies in the word w with before[w] <= j < before[w] + ones[w]: its t-th bit
+    j = np.arange(keep, dtype=np.int32)[:, None]                                # (L, 1)
+    holds = (before[:, None, :] <= j) & (j < (before + ones)[:, None, :])       # (R, L, W)
+    word = jnp.max(jnp.where(holds, words[:, None, :], np.uint32(0)), axis=-1)  # (R, L)
+    t = j[:, 0] - jnp.max(jnp.where(holds, before[:, None, :], 0), axis=-1)
+    start = jnp.max(jnp.where(holds, np.asarray(base, np.int32), 0), axis=-1)
+    bit = jnp.zeros_like(t)
+    for width in (16, 8, 4, 2, 1):   # the t-th set bit of the word: a binary search
+        low = jax.lax.population_count(word & np.uint32((1 << width) - 1)).astype(jnp.int32)
+        up = t >= low
+        t = jnp.where(up, t - low, t)
+        word = jnp.where(up, word >> np.uint32(width), word)
+        bit = jnp.where(up, bit + width, bit)
+    out = jnp.where(j[:, 0] < count[:, None], start + bit, total)
+    return out, jnp.maximum(count - keep, 0)
 
 
 def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array,

@@ -291,14 +291,12 @@ def test_first_bits_takes_the_first_set_entries_and_counts_the_rest():
         assert d == max(len(on) - 6, 0)
 
 
-def test_sorting_network_sorts():
-    for size in (1, 2, 3, 7, 16, 24):
-        net = neighbours._network(size)
-        for a in np.random.default_rng(size).integers(0, 9, (200, size)):
-            a = a.tolist()
-            for i, j in net:
-                a[i], a[j] = min(a[i], a[j]), max(a[i], a[j])
-            assert a == sorted(a)
+def test_sort_rows_sorts_with_ties():
+    x = np.random.default_rng(13).integers(0, 9, (300, 16)).astype(np.int32)
+    x[:, -3:] = 20                                  # empty slots: equal, last
+    with execution.active(GRID):
+        got = jax.jit(neighbours.sort_rows)(jnp.asarray(x))
+    np.testing.assert_array_equal(np.asarray(got), np.sort(x, axis=-1))
 
 
 def test_radio_beyond_its_candidates_counts_the_drops():
