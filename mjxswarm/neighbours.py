@@ -9,27 +9,37 @@ reading, contact push and credit on random scenes):
 
 - robots: one grid per step on the poses at the start of the step, cells of at least
   `Plan.comm_reach` (0.4 m, the paper's radio range); each robot's candidates are the
-  robots in its 3 x 3 cells. IR (rays of 0.144 m centre to centre), reception (up to
-  `Params.comm_range`) and the contact passes of the planar physics read them; an
-  event's candidates (contact, credit, the respawn's clearance) are the robots in the
-  3 x 3 cells around it. Robots move at most 8 mm per step, far less than a cell, so a
+  robots in its 3 x 3 cells: reception (up to `Params.comm_range`) reads the first
+  `Plan.radio_candidates` of them within the grid's reach, sorted by index (so that the
+  order-fixed sums add the same terms in the same order). IR (rays of 0.144 m centre to
+  centre) and the contact passes of the planar physics read the robots in the 2 x 2
+  cells nearest each robot; an event's candidates (contact, credit, the respawn's
+  clearance) are the robots in the 2 x 2 cells nearest it. Robots move at most 8 mm per step, far less than a cell, so a
   pair that comes into contact during the step was already among the candidates.
 - the camera (only with a finite `Config.camera_range`): one grid of events and one of
   robots with cells of at least camera_range + 3 object radii, so that everything the
   camera can see lies in the 2 x 2 cells around its view cone; of those objects, those
-  that cover at least one pixel of the row (in the
-  field of view, within the range, under the climbing ray) are kept, the
-  first `Plan.camera_candidates` of them, and occlusion is computed among those (a
-  view with more objects in it is counted as overflow). With `camera_range = inf` the
+  that pass a cheap test (within the range and the field of view's cone, a superset of
+  those that cover a pixel of the row) are kept, the first `Plan.camera_candidates` of
+  them, and the exact camera (occlusion among those) is computed on them (a view with
+  more objects in it is counted as overflow). With `camera_range = inf` the
   camera stays the exact all-pairs one.
 
 Overflow is counted, never silently dropped: robots or events beyond a cell's capacity,
-objects in view beyond the camera's candidates, and a `Params.comm_range` larger than
+objects in view beyond the camera's candidates, robots within the radio's reach beyond
+its candidates, and a `Params.comm_range` larger than
 the grid's reach (then every robot counts one per step: pairs may be missed). The run's
 total is the metric `neighbour_overflow` (0 for an exact run).
 
 No Python loop over robots or events: the static loops are over the 9 neighbour cells,
 and the grid's shapes depend on the counts only through array sizes.
+
+For XLA's CPU backend (measured, docs/performance.md "The grid on the CPU plan"): values
+read by many candidates (cell lists' positions, cosines, ray origins) are materialised
+(`numerics.materialise`, Plan.materialise), candidates' values are read by whole cell
+rows, and no sort op, prefix sum over many slots or per-round unrolled loop is used
+(`first_bits`, `sort_rows`): a gather fused into its consumer, a reduce-window cumsum
+and a sort call per row each cost more than the arithmetic they serve.
 """
 from __future__ import annotations
 
