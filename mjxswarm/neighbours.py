@@ -52,7 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import camera as _camera
-from .bitmask import ZERO, below, low_bits
+from .bitmask import ZERO, low_bits
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config, Params
 from .execution import Plan
 from .geometry import ray_wall_distance
