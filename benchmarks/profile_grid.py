@@ -43,7 +43,7 @@ def timeit(name, g, *a):
 
 near = timeit("find", lambda s: neighbours.find(cfg, lay, s.pose, s.events_xy)._replace(layout=None), st)._replace(layout=lay)
 timeit("find.build robots", lambda s: neighbours.build(lay.robots, s.pose[:, :2]), st)
-timeit("find.radio cands", lambda s: neighbours.candidates(lay.robots, neighbours.build(lay.robots, s.pose[:, :2]), s.pose[:, :2], n), st)
+timeit("find.radio (build + kept)", lambda s: neighbours._radio(lay, neighbours.build(lay.robots, s.pose[:, :2]), s.pose[:, :2]), st)
 timeit("camera_masks", lambda s, nr:  neighbours.camera_masks(cfg, lay, s.pose, s.events_xy, s.events_colour, nr.cam_events, nr.cam_robots), st, near)
 timeit("stimuli(grid)", lambda s, nr:  sim._stimuli(cfg, s, nr), st, near)
 timeit("ir", lambda s, nr:  neighbours.ir_readings(cfg, s.pose, nr.robots), st, near)
