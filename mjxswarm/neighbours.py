@@ -296,9 +296,9 @@ def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
 def _radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(R, radio_keep) each robot's other robots within the radio's reach, in increasing
     index (n where empty: last), and (R,) those beyond the kept ones. Of the 3 x 3 cells'
-    robots, the first radio_keep within reach (`first_bits`), then sorted by index by a
-    sorting network (elementwise min and max: no sort op, which XLA's CPU backend runs
-    as a slow library call per row)."""
+    robots, the first radio_keep within reach (`first_bits`), then sorted by index by
+    ranks (`sort_rows`: no sort op, which XLA's CPU backend runs as a slow library call
+    per row)."""
     n = xy.shape[0]
     grid = lay.robots
     ix, iy = _cells(grid, xy)
