@@ -25,7 +25,8 @@ def _side_coordinate(q, share, half):
 
 def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (),
           side_share: float | jax.Array = 0.5,
-          near: neighbours.Neighbours | None = None) -> tuple[jax.Array, jax.Array]:
+          near: neighbours.Neighbours | None = None,
+          only: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Positions (..., 2) inside the arena, clear of robots, and uniform colours (...).
 
     Positions are uniform when side_share = 0.5 (the default, as the paper and the
@@ -39,6 +40,9 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     exactly uniform on the free area; all are blocked with probability about 0.02^4 for
     the default arena (then the first is taken). Each candidate costs one 32-bit word
     (16 bits per coordinate: 24 um steps), the colour one more. robots_xy (R, 2).
+    only (S,) int32 (with `near`, shape (M,)): the events whose clearance is tested
+    (index M: none); the others' positions are the first candidate, for events that do
+    not respawn (`neighbours.finishing`).
     """
     bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
     # computed once on CPUs (Plan.materialise): else each consumer (the clear test for
@@ -65,8 +69,13 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
         if near is None:
             d2 = (x[..., None] - robots_xy[:, 0]) ** 2 + (y[..., None] - robots_xy[:, 1]) ** 2  # (..., K, R)
             clear = chain_all(d2 >= config.contact_distance**2, axis=-1)       # (..., K)
-        else:   # over the robots in the grid cells around each candidate (neighbours.py)
+        elif only is None:   # over the robots in the grid cells around each candidate
             clear = neighbours.clear_of_robots(config, near.layout, near.table, robots_xy, x, y)
+        else:   # the same test for the events in `only` (rows of (M, K))
+            row = jnp.minimum(only, x.shape[0] - 1)
+            tested = neighbours.clear_of_robots(config, near.layout, near.table, robots_xy,
+                                                x[row], y[row])
+            clear = jnp.ones(x.shape, bool).at[only].set(tested, mode="drop")
         pick = first_true(each(clear))
         xy = jnp.stack([select(each(x), pick), select(each(y), pick)], axis=-1)
     else:   # the reference supervisor: anywhere, robots or not
@@ -82,6 +91,7 @@ class EventUpdate(NamedTuple):
     events_work: jax.Array     # (M,) work left, 1 for a new event
     processed: jax.Array       # (R, C) events credited to each robot this step, per colour
     completed: jax.Array       # () events finished this step
+    overflow: jax.Array | None = None   # () grid only: respawns not tested for clearance
 
 
 def process(config: Config, params: Params, key: jax.Array, positions: jax.Array,
@@ -125,10 +135,13 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     else:
         who = neighbours.worker(contact, d2, near.events)
         processed = neighbours.credit(n_robots, config.n_colours, who, events_colour, done)
+    only = overflow = None
+    if near is not None:   # only the few events finishing now need the clearance test
+        only, overflow = neighbours.finishing(near.layout, done)
     new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
-                               params.spawn_side_share, near=near)
+                               params.spawn_side_share, near=near, only=only)
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
-    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))
+    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done), overflow)
 

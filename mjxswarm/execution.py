@@ -37,6 +37,8 @@ platform's default plan is fixed, so a platform's results do not change.
     cell_capacity  objects per grid cell (0: from the density, neighbours._capacity).
     camera_candidates  objects in view kept per robot by the grid camera (0: 16).
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
+    respawn_slots  events finishing in one step whose respawn candidates are tested for
+                clearance (0: max(16, n_events / 32)); more count as overflow.
     comm_reach  the largest Params.comm_range (m) the robot grid serves (cells at least
                 this wide); a larger range is counted as overflow.
 
@@ -130,6 +132,7 @@ class Plan:
     cell_capacity: int = 0
     camera_candidates: int = 0
     radio_candidates: int = 0
+    respawn_slots: int = 0
     comm_reach: float = 0.4
     rng: str = "jax"
 
@@ -139,7 +142,8 @@ class Plan:
         if self.neighbours not in NEIGHBOURS:
             raise ValueError(f"Plan.neighbours={self.neighbours!r} is not allowed: one of "
                              f"{NEIGHBOURS}")
-        for name in ("cell_capacity", "camera_candidates", "radio_candidates"):
+        for name in ("cell_capacity", "camera_candidates", "radio_candidates",
+                     "respawn_slots"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise ValueError(f"Plan.{name}={v!r} is out of range: an integer >= 0 "

@@ -27,7 +27,9 @@ reading, contact push and credit on random scenes):
 
 Overflow is counted, never silently dropped: robots or events beyond a cell's capacity,
 objects in view beyond the camera's candidates, robots within the radio's reach beyond
-its candidates, and a `Params.comm_range` larger than
+its candidates, events finishing in one step beyond `Plan.respawn_slots` (only the
+first that many respawns are tested for clearance: the others take their first
+candidate position unchecked), and a `Params.comm_range` larger than
 the grid's reach (then every robot counts one per step: pairs may be missed). The run's
 total is the metric `neighbour_overflow` (0 for an exact run).
 
@@ -99,6 +101,7 @@ class Layout(NamedTuple):
     camera_robots: Grid | None
     camera_events: Grid | None
     camera_keep: int        # nearest objects in view kept per robot
+    respawn_keep: int       # events finishing in a step tested for clearance
 
 
 def ir_reach(config: Config) -> float:
@@ -131,7 +134,8 @@ def layout(config: Config, plan: Plan) -> Layout:
         slots = 4 * (cam_e.capacity + cam_r.capacity)
         keep = min(slots, plan.camera_candidates or 16)
     radio = min(9 * robots.capacity, plan.radio_candidates or 16)
-    return Layout(robots, radio, cam_r, cam_e, keep)
+    respawn = min(config.n_events, plan.respawn_slots or max(16, -(-config.n_events // 32)))
+    return Layout(robots, radio, cam_r, cam_e, keep, respawn)
 
 
 class Table(NamedTuple):
@@ -583,6 +587,14 @@ def worker(contact: jax.Array, d2: jax.Array, cand: jax.Array) -> jax.Array:
     return jnp.where(chain_any(contact, axis=1), who, 0)
 
 
+def finishing(lay: Layout, done: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(S,) int32 the first `respawn_keep` events with done (M,) set, in increasing
+    index (M where there are fewer), and () int32 those beyond them: only these few need
+    the respawn's clearance test (`first_bits`: no sort or prefix sum)."""
+    slot, dropped = first_bits([done[None, :]], lay.respawn_keep)
+    return slot[0], dropped[0].astype(jnp.int32)
+
+
 def clear_of_robots(config: Config, lay: Layout, table: Table, positions: jax.Array,
                     x: jax.Array, y: jax.Array) -> jax.Array:
     """Respawn candidates (M, K) clear of every robot's contact disc, over the robots
@@ -608,4 +620,4 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
 
 __all__ = ["Grid", "Layout", "Neighbours", "Table", "layout", "build", "candidates", "find",
            "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
-           "clear_of_robots", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]
+           "clear_of_robots", "finishing", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

@@ -224,7 +224,7 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
         overflow=state.overflow)
     if near is not None:   # every dropped neighbour entry counted (neighbours.py)
         new = new._replace(overflow=state.overflow + near.overflow
-                           + seen.dropped
+                           + seen.dropped + ev.overflow
                            + neighbours.comm_overflow(params, near.layout, config.n_robots))
     info = StepInfo(pose=motion.pose, fsm=decision.fsm, chosen=decision.chosen,
                     stimulus=seen.stimulus, stimulus_mod=seen.modulated,

@@ -162,10 +162,34 @@ def test_event_contact_credit_and_respawn_equal_all_pairs(work_per_robot):
                     events.process(config, params, k, p[:, :2], e, c, w, near=near))
         exact, grid = jax.jit(jax.vmap(both, in_axes=(None,) + (0,) * 5))(
             mx.Params(), keys, pose, ev, colour, work)
-    for e, g in zip(exact, grid):
+    for e, g in zip(exact[:-1], grid[:-1]):
         np.testing.assert_array_equal(np.asarray(e), np.asarray(g))
+    assert exact.overflow is None
+    np.testing.assert_array_equal(np.asarray(grid.overflow), 0)  # <= 16 respawns per scene
     assert int(np.asarray(exact.completed).sum()) > 20           # credits happen
     assert int(np.asarray(exact.processed).sum()) == int(np.asarray(exact.completed).sum())
+
+
+def test_respawns_beyond_their_slots_are_counted_and_the_first_ones_tested():
+    # every event finishes (work 0.02, a robot on each): 2 slots, the rest counted
+    tight = GRID.replace(respawn_slots=2)
+    lay = neighbours.layout(CONFIG, tight)
+    pose, ev, colour = _scenes(8, 6)
+    ev = jnp.concatenate([pose[:, :, :2], pose[:, :N_EVENTS - N_ROBOTS, :2]], 1)  # on robots
+    work = jnp.full((6, N_EVENTS), 0.02, jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(9), 6)
+    with execution.active(tight):
+        def both(k, p, e, c, w):
+            near = neighbours.find(CONFIG, lay, p, e)
+            return (events.process(CONFIG, mx.Params(), k, p[:, :2], e, c, w),
+                    events.process(CONFIG, mx.Params(), k, p[:, :2], e, c, w, near=near))
+        exact, grid = jax.jit(jax.vmap(both))(keys, pose, ev, colour, work)
+    done = np.asarray(exact.completed)
+    assert (done == N_EVENTS).all()
+    np.testing.assert_array_equal(np.asarray(grid.overflow), done - 2)
+    # the two tested respawns (the lowest indices) are the all-pairs ones
+    np.testing.assert_array_equal(np.asarray(grid.events_xy)[:, :2], np.asarray(exact.events_xy)[:, :2])
+    np.testing.assert_array_equal(np.asarray(grid.processed), np.asarray(exact.processed))
 
 
 @pytest.mark.slow
