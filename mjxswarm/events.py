@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config, Params
-from . import neighbours
+from . import neighbours, prng
 from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, materialise, select
 
 
@@ -40,11 +40,14 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     exactly uniform on the free area; all are blocked with probability about 0.02^4 for
     the default arena (then the first is taken). Each candidate costs one 32-bit word
     (16 bits per coordinate: 24 um steps), the colour one more. robots_xy (R, 2).
-    only (S,) int32 (with `near`, shape (M,)): the events whose clearance is tested
-    (index M: none); the others' positions are the first candidate, for events that do
-    not respawn (`neighbours.finishing`).
+    only (S,) int32 (with `near`, shape (M,)): draw for these events of the M only
+    (index M: none; `neighbours.finishing`), the same bits as their rows of the whole
+    draw; then the positions (S, 2) and colours (S,).
     """
-    bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
+    if only is None:
+        bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
+    else:
+        bits = rows_of_bits(key, shape[0], SPAWN_CANDIDATES + 1, only)
     # computed once on CPUs (Plan.materialise): else each consumer (the clear test for
     # every robot, the picks of x and y, the colour) redoes the hash
     bits = materialise(bits)
@@ -69,13 +72,8 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
         if near is None:
             d2 = (x[..., None] - robots_xy[:, 0]) ** 2 + (y[..., None] - robots_xy[:, 1]) ** 2  # (..., K, R)
             clear = chain_all(d2 >= config.contact_distance**2, axis=-1)       # (..., K)
-        elif only is None:   # over the robots in the grid cells around each candidate
+        else:   # over the robots in the grid cells around each candidate (neighbours.py)
             clear = neighbours.clear_of_robots(config, near.layout, near.table, robots_xy, x, y)
-        else:   # the same test for the events in `only` (rows of (M, K))
-            row = jnp.minimum(only, x.shape[0] - 1)
-            tested = neighbours.clear_of_robots(config, near.layout, near.table, robots_xy,
-                                                x[row], y[row])
-            clear = jnp.ones(x.shape, bool).at[only].set(tested, mode="drop")
         pick = first_true(each(clear))
         xy = jnp.stack([select(each(x), pick), select(each(y), pick)], axis=-1)
     else:   # the reference supervisor: anywhere, robots or not
@@ -85,13 +83,27 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     return xy, colour
 
 
+def rows_of_bits(key: jax.Array, m: int, width: int, rows: jax.Array) -> jax.Array:
+    """(S, width) uint32: rows `rows` (S,) of jax.random.bits(key, (m, width)) (rows
+    beyond m: anything), hashing only those counters. Partitionable Threefry (JAX's
+    default): element (i, j) is the hash of counter (0, i * width + j), its two words
+    XORed (`prng`); otherwise the whole draw, then its rows."""
+    if not jax.config.jax_threefry_partitionable or m * width >= 2**32:
+        return jax.random.bits(key, (m, width), jnp.uint32)[jnp.minimum(rows, m - 1)]
+    k = prng.raw(key)
+    counter = rows.astype(jnp.uint32)[:, None] * width + jnp.arange(width, dtype=jnp.uint32)
+    hi, lo = prng.threefry2x32(k[0], k[1], jnp.zeros_like(counter), counter)
+    return hi ^ lo
+
+
 class EventUpdate(NamedTuple):
     events_xy: jax.Array       # (M, 2) m, after respawns
     events_colour: jax.Array   # (M,)
     events_work: jax.Array     # (M,) work left, 1 for a new event
     processed: jax.Array       # (R, C) events credited to each robot this step, per colour
     completed: jax.Array       # () events finished this step
-    overflow: jax.Array | None = None   # () grid only: respawns not tested for clearance
+    overflow: jax.Array | None = None   # () grid only: finished events beyond the
+    #                                     respawn slots (they stay in place, work renewed)
 
 
 def process(config: Config, params: Params, key: jax.Array, positions: jax.Array,
@@ -135,11 +147,16 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     else:
         who = neighbours.worker(contact, d2, near.events)
         processed = neighbours.credit(n_robots, config.n_colours, who, events_colour, done)
-    only = overflow = None
-    if near is not None:   # only the few events finishing now need the clearance test
+    overflow = None
+    if near is None:
+        new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
+                                   params.spawn_side_share)
+    else:   # drawn and placed for the few events finishing now only (the same bits)
         only, overflow = neighbours.finishing(near.layout, done)
-    new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
-                               params.spawn_side_share, near=near, only=only)
+        xy, colour = spawn(config, key, positions, events_colour.shape,
+                           params.spawn_side_share, near=near, only=only)
+        new_xy = events_xy.at[only].set(xy, mode="drop")       # beyond the slots: in place
+        new_colour = events_colour.at[only].set(colour, mode="drop")
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)

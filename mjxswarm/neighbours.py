@@ -589,10 +589,14 @@ def worker(contact: jax.Array, d2: jax.Array, cand: jax.Array) -> jax.Array:
 
 def finishing(lay: Layout, done: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(S,) int32 the first `respawn_keep` events with done (M,) set, in increasing
-    index (M where there are fewer), and () int32 those beyond them: only these few need
-    the respawn's clearance test (`first_bits`: no sort or prefix sum)."""
-    slot, dropped = first_bits([done[None, :]], lay.respawn_keep)
-    return slot[0], dropped[0].astype(jnp.int32)
+    index (M where there are fewer), and () int32 those beyond them: only these few are
+    drawn and tested for the respawn's clearance. One sort of M keys (a single library
+    call on CPUs, few ops: `first_bits`'s words and rounds cost 1 s of compile here)."""
+    m = done.shape[0]
+    keys = jnp.where(done, jnp.arange(m, dtype=jnp.int32), m)
+    slot = jax.lax.sort(keys)[: lay.respawn_keep]
+    dropped = jnp.maximum(jnp.sum(done, dtype=jnp.int32) - lay.respawn_keep, 0)
+    return slot, dropped
 
 
 def clear_of_robots(config: Config, lay: Layout, table: Table, positions: jax.Array,

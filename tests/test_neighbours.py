@@ -189,7 +189,27 @@ def test_respawns_beyond_their_slots_are_counted_and_the_first_ones_tested():
     np.testing.assert_array_equal(np.asarray(grid.overflow), done - 2)
     # the two tested respawns (the lowest indices) are the all-pairs ones
     np.testing.assert_array_equal(np.asarray(grid.events_xy)[:, :2], np.asarray(exact.events_xy)[:, :2])
+    np.testing.assert_array_equal(np.asarray(grid.events_colour)[:, :2],
+                                  np.asarray(exact.events_colour)[:, :2])
     np.testing.assert_array_equal(np.asarray(grid.processed), np.asarray(exact.processed))
+    # the others stay in place with their colour (counted above), their work renewed
+    np.testing.assert_array_equal(np.asarray(grid.events_xy)[:, 2:], np.asarray(ev)[:, 2:])
+    np.testing.assert_array_equal(np.asarray(grid.events_colour)[:, 2:], np.asarray(colour)[:, 2:])
+    np.testing.assert_array_equal(np.asarray(grid.events_work), 1.0)
+
+
+@pytest.mark.parametrize("rng", ["jax", "unrolled"])
+def test_rows_of_bits_are_the_rows_of_the_whole_draw(rng):
+    from mjxswarm import prng
+    rows = jnp.asarray([0, 7, 3, 999, 1000, 5], jnp.int32)    # 1000: an empty slot
+    with execution.active(GRID.replace(rng=rng)):
+        def both(k):
+            k = prng.key(k)
+            return (jax.random.bits(k, (1000, 5), jnp.uint32),
+                    events.rows_of_bits(k, 1000, 5, rows))
+        whole, part = jax.jit(both)(jax.random.PRNGKey(4))
+    real = np.asarray(rows) < 1000
+    np.testing.assert_array_equal(np.asarray(part)[real], np.asarray(whole)[np.asarray(rows)[real]])
 
 
 @pytest.mark.slow
