@@ -37,8 +37,9 @@ platform's default plan is fixed, so a platform's results do not change.
     cell_capacity  objects per grid cell (0: from the density, neighbours._capacity).
     camera_candidates  objects in view kept per robot by the grid camera (0: 16).
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
-    respawn_slots  events finishing in one step whose respawn candidates are tested for
-                clearance (0: max(16, n_events / 32)); more count as overflow.
+    respawn_slots  events finishing in one step that the grid path respawns (draws and
+                places; 0: max(16, n_events / 32)); more stay in place and count as
+                overflow.
     comm_reach  the largest Params.comm_range (m) the robot grid serves (cells at least
                 this wide); a larger range is counted as overflow.
 

@@ -28,8 +28,8 @@ reading, contact push and credit on random scenes):
 Overflow is counted, never silently dropped: robots or events beyond a cell's capacity,
 objects in view beyond the camera's candidates, robots within the radio's reach beyond
 its candidates, events finishing in one step beyond `Plan.respawn_slots` (only the
-first that many respawns are tested for clearance: the others take their first
-candidate position unchecked), and a `Params.comm_range` larger than
+first that many are drawn and placed, `finishing`: the others stay in place), and a
+`Params.comm_range` larger than
 the grid's reach (then every robot counts one per step: pairs may be missed). The run's
 total is the metric `neighbour_overflow` (0 for an exact run).
 

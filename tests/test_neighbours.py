@@ -258,6 +258,8 @@ def test_plan_picks_the_grid_for_large_swarms_and_validates():
         mx.Plan(neighbours="kd_tree")
     with pytest.raises(ValueError, match="cell_capacity"):
         mx.Plan(cell_capacity=-1)
+    with pytest.raises(ValueError, match="respawn_slots"):
+        mx.Plan(respawn_slots=1.5)
     with pytest.raises(ValueError, match="comm_reach"):
         mx.Plan(comm_reach=0.0)
     with pytest.raises(ValueError, match="camera_range"):
