@@ -36,6 +36,7 @@ if not hasattr(old, "finishing"):   # a version before the respawn's slots: ever
     # drawn and tested as it was (plus a scatter of the M events' rows onto themselves)
     old.finishing = lambda lay, done: (jnp.arange(done.shape[0], dtype=jnp.int32),
                                        jnp.zeros((), jnp.int32))
+    old.respawn_overflow = lambda lay, completed: jnp.zeros((), jnp.int32)
 @contextlib.contextmanager
 def use(mod):
     saved = sim.neighbours, events.neighbours, sys.modules["mjxswarm.neighbours"]

@@ -102,8 +102,6 @@ class EventUpdate(NamedTuple):
     events_work: jax.Array     # (M,) work left, 1 for a new event
     processed: jax.Array       # (R, C) events credited to each robot this step, per colour
     completed: jax.Array       # () events finished this step
-    overflow: jax.Array | None = None   # () grid only: finished events beyond the
-    #                                     respawn slots (they stay in place, work renewed)
 
 
 def process(config: Config, params: Params, key: jax.Array, positions: jax.Array,
@@ -147,12 +145,11 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     else:
         who = neighbours.worker(contact, d2, near.events)
         processed = neighbours.credit(n_robots, config.n_colours, who, events_colour, done)
-    overflow = None
     if near is None:
         new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
                                    params.spawn_side_share)
     else:   # drawn and placed for the few events finishing now only (the same bits)
-        only, overflow = neighbours.finishing(near.layout, done)
+        only, _ = neighbours.finishing(near.layout, done)   # the rest: sim.step counts
         xy, colour = spawn(config, key, positions, events_colour.shape,
                            params.spawn_side_share, near=near, only=only)
         new_xy = events_xy.at[only].set(xy, mode="drop")       # beyond the slots: in place
@@ -160,5 +157,5 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
-    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done), overflow)
+    return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))
 

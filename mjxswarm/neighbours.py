@@ -599,6 +599,12 @@ def finishing(lay: Layout, done: jax.Array) -> tuple[jax.Array, jax.Array]:
     return slot, dropped
 
 
+def respawn_overflow(lay: Layout, completed: jax.Array) -> jax.Array:
+    """() int32 the events finished in a step (`completed`) beyond the respawn slots:
+    `finishing`'s count, which stayed in place."""
+    return jnp.maximum(completed - lay.respawn_keep, 0).astype(jnp.int32)
+
+
 def clear_of_robots(config: Config, lay: Layout, table: Table, positions: jax.Array,
                     x: jax.Array, y: jax.Array) -> jax.Array:
     """Respawn candidates (M, K) clear of every robot's contact disc, over the robots
@@ -624,4 +630,4 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
 
 __all__ = ["Grid", "Layout", "Neighbours", "Table", "layout", "build", "candidates", "find",
            "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
-           "clear_of_robots", "finishing", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]
+           "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

@@ -224,7 +224,8 @@ def step(config: Config, params: Params, state: SimState) -> tuple[SimState, Ste
         overflow=state.overflow)
     if near is not None:   # every dropped neighbour entry counted (neighbours.py)
         new = new._replace(overflow=state.overflow + near.overflow
-                           + seen.dropped + ev.overflow
+                           + seen.dropped
+                           + neighbours.respawn_overflow(near.layout, ev.completed)
                            + neighbours.comm_overflow(params, near.layout, config.n_robots))
     info = StepInfo(pose=motion.pose, fsm=decision.fsm, chosen=decision.chosen,
                     stimulus=seen.stimulus, stimulus_mod=seen.modulated,

@@ -162,10 +162,9 @@ def test_event_contact_credit_and_respawn_equal_all_pairs(work_per_robot):
                     events.process(config, params, k, p[:, :2], e, c, w, near=near))
         exact, grid = jax.jit(jax.vmap(both, in_axes=(None,) + (0,) * 5))(
             mx.Params(), keys, pose, ev, colour, work)
-    for e, g in zip(exact[:-1], grid[:-1]):
+    for e, g in zip(exact, grid):
         np.testing.assert_array_equal(np.asarray(e), np.asarray(g))
-    assert exact.overflow is None
-    np.testing.assert_array_equal(np.asarray(grid.overflow), 0)  # <= 16 respawns per scene
+    assert int(np.asarray(exact.completed).max()) <= neighbours.layout(config, GRID).respawn_keep
     assert int(np.asarray(exact.completed).sum()) > 20           # credits happen
     assert int(np.asarray(exact.processed).sum()) == int(np.asarray(exact.completed).sum())
 
@@ -186,7 +185,9 @@ def test_respawns_beyond_their_slots_are_counted_and_the_first_ones_tested():
         exact, grid = jax.jit(jax.vmap(both))(keys, pose, ev, colour, work)
     done = np.asarray(exact.completed)
     assert (done == N_EVENTS).all()
-    np.testing.assert_array_equal(np.asarray(grid.overflow), done - 2)
+    with execution.active(tight):   # what sim.step adds to neighbour_overflow
+        counted = jax.jit(jax.vmap(lambda c: neighbours.respawn_overflow(lay, c)))(grid.completed)
+    np.testing.assert_array_equal(np.asarray(counted), done - 2)
     # the two tested respawns (the lowest indices) are the all-pairs ones
     np.testing.assert_array_equal(np.asarray(grid.events_xy)[:, :2], np.asarray(exact.events_xy)[:, :2])
     np.testing.assert_array_equal(np.asarray(grid.events_colour)[:, :2],
