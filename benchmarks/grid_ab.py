@@ -32,6 +32,11 @@ import jax, jax.numpy as jnp  # noqa: E402
 import mjxswarm as mx  # noqa: E402
 from mjxswarm import sim, events, presets, neighbours as new  # noqa: E402
 old = load("other", a.other)
+if not hasattr(old, "finishing"):   # a version before the respawn's slots: every event
+    # drawn and tested as it was (plus a scatter of the M events' rows onto themselves)
+    old.finishing = lambda lay, done: (jnp.arange(done.shape[0], dtype=jnp.int32),
+                                       jnp.zeros((), jnp.int32))
+    old.respawn_overflow = lambda lay, completed: jnp.zeros((), jnp.int32)
 @contextlib.contextmanager
 def use(mod):
     saved = sim.neighbours, events.neighbours, sys.modules["mjxswarm.neighbours"]

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config, Params
-from . import neighbours
+from . import neighbours, prng
 from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, materialise, select
 
 
@@ -25,7 +25,8 @@ def _side_coordinate(q, share, half):
 
 def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (),
           side_share: float | jax.Array = 0.5,
-          near: neighbours.Neighbours | None = None) -> tuple[jax.Array, jax.Array]:
+          near: neighbours.Neighbours | None = None,
+          only: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Positions (..., 2) inside the arena, clear of robots, and uniform colours (...).
 
     Positions are uniform when side_share = 0.5 (the default, as the paper and the
@@ -39,8 +40,14 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     exactly uniform on the free area; all are blocked with probability about 0.02^4 for
     the default arena (then the first is taken). Each candidate costs one 32-bit word
     (16 bits per coordinate: 24 um steps), the colour one more. robots_xy (R, 2).
+    only (S,) int32 (with `near`, shape (M,)): draw for these events of the M only
+    (index M: none; `neighbours.finishing`), the same bits as their rows of the whole
+    draw; then the positions (S, 2) and colours (S,).
     """
-    bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
+    if only is None:
+        bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
+    else:
+        bits = rows_of_bits(key, shape[0], SPAWN_CANDIDATES + 1, only)
     # computed once on CPUs (Plan.materialise): else each consumer (the clear test for
     # every robot, the picks of x and y, the colour) redoes the hash
     bits = materialise(bits)
@@ -74,6 +81,19 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     # Modulo bias of 2^32 mod C is below 1e-9 for C <= 3.
     colour = (bits[..., SPAWN_CANDIDATES] % config.n_colours).astype(jnp.int32)
     return xy, colour
+
+
+def rows_of_bits(key: jax.Array, m: int, width: int, rows: jax.Array) -> jax.Array:
+    """(S, width) uint32: rows `rows` (S,) of jax.random.bits(key, (m, width)) (rows
+    beyond m: anything), hashing only those counters. Partitionable Threefry (JAX's
+    default): element (i, j) is the hash of counter (0, i * width + j), its two words
+    XORed (`prng`); otherwise the whole draw, then its rows."""
+    if not jax.config.jax_threefry_partitionable or m * width >= 2**32:
+        return jax.random.bits(key, (m, width), jnp.uint32)[jnp.minimum(rows, m - 1)]
+    k = prng.raw(key)
+    counter = rows.astype(jnp.uint32)[:, None] * width + jnp.arange(width, dtype=jnp.uint32)
+    hi, lo = prng.threefry2x32(k[0], k[1], jnp.zeros_like(counter), counter)
+    return hi ^ lo
 
 
 class EventUpdate(NamedTuple):
@@ -125,8 +145,15 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     else:
         who = neighbours.worker(contact, d2, near.events)
         processed = neighbours.credit(n_robots, config.n_colours, who, events_colour, done)
-    new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
-                               params.spawn_side_share, near=near)
+    if near is None:
+        new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
+                                   params.spawn_side_share)
+    else:   # drawn and placed for the few events finishing now only (the same bits)
+        only, _ = neighbours.finishing(near.layout, done)   # the rest: sim.step counts
+        xy, colour = spawn(config, key, positions, events_colour.shape,
+                           params.spawn_side_share, near=near, only=only)
+        new_xy = events_xy.at[only].set(xy, mode="drop")       # beyond the slots: in place
+        new_colour = events_colour.at[only].set(colour, mode="drop")
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)

@@ -164,8 +164,53 @@ def test_event_contact_credit_and_respawn_equal_all_pairs(work_per_robot):
             mx.Params(), keys, pose, ev, colour, work)
     for e, g in zip(exact, grid):
         np.testing.assert_array_equal(np.asarray(e), np.asarray(g))
+    assert int(np.asarray(exact.completed).max()) <= neighbours.layout(config, GRID).respawn_keep
     assert int(np.asarray(exact.completed).sum()) > 20           # credits happen
     assert int(np.asarray(exact.processed).sum()) == int(np.asarray(exact.completed).sum())
+
+
+def test_respawns_beyond_their_slots_are_counted_and_the_first_ones_tested():
+    # every event finishes (work 0.02, a robot on each): 2 slots, the rest counted
+    tight = GRID.replace(respawn_slots=2)
+    lay = neighbours.layout(CONFIG, tight)
+    pose, ev, colour = _scenes(8, 6)
+    ev = jnp.concatenate([pose[:, :, :2], pose[:, :N_EVENTS - N_ROBOTS, :2]], 1)  # on robots
+    work = jnp.full((6, N_EVENTS), 0.02, jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(9), 6)
+    with execution.active(tight):
+        def both(k, p, e, c, w):
+            near = neighbours.find(CONFIG, lay, p, e)
+            return (events.process(CONFIG, mx.Params(), k, p[:, :2], e, c, w),
+                    events.process(CONFIG, mx.Params(), k, p[:, :2], e, c, w, near=near))
+        exact, grid = jax.jit(jax.vmap(both))(keys, pose, ev, colour, work)
+    done = np.asarray(exact.completed)
+    assert (done == N_EVENTS).all()
+    with execution.active(tight):   # what sim.step adds to neighbour_overflow
+        counted = jax.jit(jax.vmap(lambda c: neighbours.respawn_overflow(lay, c)))(grid.completed)
+    np.testing.assert_array_equal(np.asarray(counted), done - 2)
+    # the two tested respawns (the lowest indices) are the all-pairs ones
+    np.testing.assert_array_equal(np.asarray(grid.events_xy)[:, :2], np.asarray(exact.events_xy)[:, :2])
+    np.testing.assert_array_equal(np.asarray(grid.events_colour)[:, :2],
+                                  np.asarray(exact.events_colour)[:, :2])
+    np.testing.assert_array_equal(np.asarray(grid.processed), np.asarray(exact.processed))
+    # the others stay in place with their colour (counted above), their work renewed
+    np.testing.assert_array_equal(np.asarray(grid.events_xy)[:, 2:], np.asarray(ev)[:, 2:])
+    np.testing.assert_array_equal(np.asarray(grid.events_colour)[:, 2:], np.asarray(colour)[:, 2:])
+    np.testing.assert_array_equal(np.asarray(grid.events_work), 1.0)
+
+
+@pytest.mark.parametrize("rng", ["jax", "unrolled"])
+def test_rows_of_bits_are_the_rows_of_the_whole_draw(rng):
+    from mjxswarm import prng
+    rows = jnp.asarray([0, 7, 3, 999, 1000, 5], jnp.int32)    # 1000: an empty slot
+    with execution.active(GRID.replace(rng=rng)):
+        def both(k):
+            k = prng.key(k)
+            return (jax.random.bits(k, (1000, 5), jnp.uint32),
+                    events.rows_of_bits(k, 1000, 5, rows))
+        whole, part = jax.jit(both)(jax.random.PRNGKey(4))
+    real = np.asarray(rows) < 1000
+    np.testing.assert_array_equal(np.asarray(part)[real], np.asarray(whole)[np.asarray(rows)[real]])
 
 
 @pytest.mark.slow
@@ -214,6 +259,8 @@ def test_plan_picks_the_grid_for_large_swarms_and_validates():
         mx.Plan(neighbours="kd_tree")
     with pytest.raises(ValueError, match="cell_capacity"):
         mx.Plan(cell_capacity=-1)
+    with pytest.raises(ValueError, match="respawn_slots"):
+        mx.Plan(respawn_slots=1.5)
     with pytest.raises(ValueError, match="comm_reach"):
         mx.Plan(comm_reach=0.0)
     with pytest.raises(ValueError, match="camera_range"):
