@@ -15,7 +15,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import mjxswarm as mx  # noqa: E402
-from mjxswarm import controller, events, execution, neighbours, presets, sim  # noqa: E402
+from mjxswarm import controller, events, execution, neighbours, presets, sensing, sim  # noqa: E402
 n = int(sys.argv[1]); reps = int(sys.argv[2]) if len(sys.argv) > 2 else 20
 cfg = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5), camera_range=1.0, horizon_s=1.28)
 plan = mx.plan_for(cfg, 1, platform="cpu").replace(neighbours="grid")
@@ -43,9 +43,10 @@ def timeit(name, g, *a):
 
 near = timeit("find", lambda s: neighbours.find(cfg, lay, s.pose, s.events_xy)._replace(layout=None), st)._replace(layout=lay)
 timeit("find.build robots", lambda s: neighbours.build(lay.robots, s.pose[:, :2]), st)
-timeit("find.radio (build + kept)", lambda s: neighbours._radio(lay, neighbours.build(lay.robots, s.pose[:, :2]), s.pose[:, :2]), st)
+timeit("find.radio (build + kept)", lambda s: neighbours.radio(lay, neighbours.build(lay.robots, s.pose[:, :2]), s.pose[:, :2]), st)
 timeit("camera_masks", lambda s, nr:  neighbours.camera_masks(cfg, lay, s.pose, s.events_xy, s.events_colour, nr.cam_events, nr.cam_robots), st, near)
-timeit("stimuli(grid)", lambda s, nr:  sim._stimuli(cfg, s, nr), st, near)
+timeit("stimuli(grid)", lambda s, nr:  sensing.mask_stimuli(neighbours.camera_masks(
+    cfg, lay, s.pose, s.events_xy, s.events_colour, nr.cam_events, nr.cam_robots)[0], cfg.camera_width), st, near)
 timeit("ir", lambda s, nr:  neighbours.ir_readings(cfg, s.pose, nr.robots), st, near)
 timeit("hear", lambda s, nr:  neighbours.hear(cfg, params, s, nr.radio), st, near)
 timeit("sense", lambda s, nr:  sim.sense(cfg, params, s, nr), st, near)

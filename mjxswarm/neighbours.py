@@ -133,9 +133,9 @@ def layout(config: Config, plan: Plan) -> Layout:
                                                            plan.cell_capacity))
         slots = 4 * (cam_e.capacity + cam_r.capacity)
         keep = min(slots, plan.camera_candidates or 16)
-    radio = min(9 * robots.capacity, plan.radio_candidates or 16)
+    radio_keep = min(9 * robots.capacity, plan.radio_candidates or 16)
     respawn = min(config.n_events, plan.respawn_slots or max(16, -(-config.n_events // 32)))
-    return Layout(robots, radio, cam_r, cam_e, keep, respawn)
+    return Layout(robots, radio_keep, cam_r, cam_e, keep, respawn)
 
 
 class Table(NamedTuple):
@@ -297,7 +297,7 @@ def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
                     cell_values(table, xy[:, 1], FAR))))
 
 
-def _radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
+def radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(R, radio_keep) each robot's other robots within the radio's reach, in increasing
     index (n where empty: last), and (R,) those beyond the kept ones. Of the 3 x 3 cells'
     robots, the first radio_keep within reach (`first_bits`), then sorted by index by
@@ -337,7 +337,7 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
     r = pose.shape[0]
     xy = pose[:, :2]
     table = build(lay.robots, xy)
-    radio, dropped = _radio(lay, table, xy)
+    kept, dropped = radio(lay, table, xy)
     robots = close(lay.robots, table, xy, r, ordered=False)
     ev = close(lay.robots, table, events_xy, r, ordered=False)
     overflow = table.overflow + jnp.sum(dropped)
@@ -349,7 +349,7 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
         cam_e = _camera_block(lay.camera_events, te, events_xy, corner)
         cam_r = _camera_block(lay.camera_robots, tr, xy, corner)
         overflow = overflow + te.overflow + tr.overflow
-    return Neighbours(radio, robots, ev, table, cam_e, cam_r, overflow, lay)
+    return Neighbours(kept, robots, ev, table, cam_e, cam_r, overflow, lay)
 
 
 # ---------------------------------------------------------------- sense
