@@ -168,7 +168,6 @@ def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_x
     if execution.current().materialise:
         return _cpu_masks(config, key, seen, first, last, label[:m])
     cover = jnp.where(seen[..., None], below(last + 1) & ~below(first), ZERO)  # (..., K, 2)
-    key, cover = materialise(key, cover)
     # An event's pixels that any nearer object j (key_j < key_k) covers are hidden.
     nearer = key[..., :, None] < key[..., None, :m]                             # (..., K_j, M)
     hidden = chain_or(jnp.where(nearer[..., None], cover[..., :, None, :], ZERO), axis=-3)

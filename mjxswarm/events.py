@@ -134,7 +134,7 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
     else:
         work = events_work - jnp.where(touched, params.work_per_step, 0.0)
     done = touched & (work <= 1e-6)
-    # credit: the nearest robot in contact, the lowest index among equals
+    # credit: the nearest robot in contact, the lowest index among equals; then the respawn
     if near is None:
         _, worker = argmin_first(jnp.where(contact, d2, jnp.inf), axis=0)         # (M,)
         credit = (worker[None, :] == jnp.arange(n_robots)[:, None]) & done[None, :]  # (R, M)
@@ -142,20 +142,19 @@ def process(config: Config, params: Params, key: jax.Array, positions: jax.Array
         # Integer counts over the events (exact in any order), not an integer matmul (slow
         # on GPUs).
         processed = int_sum(credit[:, :, None] & colour_1h[None], axis=1)         # (R, C)
+        new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
+                                   params.spawn_side_share)
     else:
         who = neighbours.worker(contact, d2, near.events)
         processed = neighbours.credit(n_robots, config.n_colours, who, events_colour, done)
-    if near is None:
-        new_xy, new_colour = spawn(config, key, positions, events_colour.shape,
-                                   params.spawn_side_share)
-    else:   # drawn and placed for the few events finishing now only (the same bits)
-        only, _ = neighbours.finishing(near.layout, done)   # the rest: sim.step counts
+        # drawn and placed for the few events finishing now only (the same bits); those
+        # beyond the slots stay in place (sim.step counts them: neighbours.respawn_overflow)
+        only = neighbours.finishing(near.layout, done)
         xy, colour = spawn(config, key, positions, events_colour.shape,
                            params.spawn_side_share, near=near, only=only)
-        new_xy = events_xy.at[only].set(xy, mode="drop")       # beyond the slots: in place
+        new_xy = events_xy.at[only].set(xy, mode="drop")
         new_colour = events_colour.at[only].set(colour, mode="drop")
     events_xy = jnp.where(done[:, None], new_xy, events_xy)
     events_colour = jnp.where(done, new_colour, events_colour)
     work = jnp.where(done, 1.0, work)
     return EventUpdate(events_xy, events_colour, work, processed, int_sum(done))
-

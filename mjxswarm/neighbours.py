@@ -587,21 +587,20 @@ def worker(contact: jax.Array, d2: jax.Array, cand: jax.Array) -> jax.Array:
     return jnp.where(chain_any(contact, axis=1), who, 0)
 
 
-def finishing(lay: Layout, done: jax.Array) -> tuple[jax.Array, jax.Array]:
+def finishing(lay: Layout, done: jax.Array) -> jax.Array:
     """(S,) int32 the first `respawn_keep` events with done (M,) set, in increasing
-    index (M where there are fewer), and () int32 those beyond them: only these few are
-    drawn and tested for the respawn's clearance. One sort of M keys (a single library
-    call on CPUs, few ops: `first_bits`'s words and rounds cost 1 s of compile here)."""
+    index (M where there are fewer): only these few are drawn and tested for the
+    respawn's clearance (those beyond them: `respawn_overflow`). One sort of M keys (a
+    single library call on CPUs, few ops: `first_bits`'s words and rounds cost 1 s of
+    compile here)."""
     m = done.shape[0]
     keys = jnp.where(done, jnp.arange(m, dtype=jnp.int32), m)
-    slot = jax.lax.sort(keys)[: lay.respawn_keep]
-    dropped = jnp.maximum(jnp.sum(done, dtype=jnp.int32) - lay.respawn_keep, 0)
-    return slot, dropped
+    return jax.lax.sort(keys)[: lay.respawn_keep]
 
 
 def respawn_overflow(lay: Layout, completed: jax.Array) -> jax.Array:
-    """() int32 the events finished in a step (`completed`) beyond the respawn slots:
-    `finishing`'s count, which stayed in place."""
+    """() int32 the events finished in a step (`completed`) beyond `finishing`'s slots,
+    which stayed in place."""
     return jnp.maximum(completed - lay.respawn_keep, 0).astype(jnp.int32)
 
 
