@@ -23,13 +23,19 @@ if os.environ.get("MJXSWARM_TEST_CACHE", "1") != "0":
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
-# XLA's CPU backend at optimisation level 1 instead of 2 (MJXSWARM_TEST_FAST_COMPILE=0
-# turns it off): most of the suite's time is XLA compiling small simulator programs, and
-# level 1 compiles them with about 30 % less CPU time. It gave the stored guard table bit
-# for bit (level 0 did not: other contractions of multiply-adds), and tests/test_guard.py
-# still computes its table in a process of its own without it, as users' programs are
-# compiled. Processes the tests start get it too (MJXSWARM_TEST_XLA_FLAGS, for the tests
-# that set XLA_FLAGS themselves).
+# XLA's CPU backend at optimisation level 0 instead of 2 (MJXSWARM_TEST_FAST_COMPILE=0
+# turns the test flags off, MJXSWARM_TEST_XLA_LEVEL=1 or 2 picks another level): most of
+# the suite's time is XLA compiling small simulator programs, and level 0 compiles them
+# with about half the CPU time of level 1 (the whole suite's CPU 1,323 -> 871 s, the 2-core
+# CPU under the same load, 2026-12-17). Every test passes at level 0 but three that compare
+# two programs bit for bit (GPU against CPU forms, the neighbour grid against all pairs):
+# without XLA's optimising passes the two programs round differently in the last bit, so
+# they are marked `xla_optimised` and run in a pytest process of their own at level 1, as
+# before (pytest_pyfunc_call below). tests/test_guard.py computes its table in a process
+# without any test flag, as users' programs are compiled. Processes the tests start get
+# the flags too (MJXSWARM_TEST_XLA_FLAGS, for the tests that set XLA_FLAGS themselves).
+# Where a CUDA plugin of JAX is installed (a GPU machine) the flags stay off: they would
+# reach the GPU compiler too, and the `gpu` tests time and compare what users compile.
 #
 # And XLA's CPU backend without its (MLIR) fusion emitters, the older elemental emitter
 # instead: about 30 % less CPU again for the same programs (the guard's mini-sweep 42.5 s
@@ -52,13 +58,22 @@ def _xla_knows(flag: str) -> bool:
         return False
 
 
-if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") not in ("0", "1") \
-        and os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0":
+def _cuda_plugin() -> bool:
+    import pkgutil
+    return any(m.name.startswith(("jax_cuda", "jax_plugins.xla_cuda")) for m in pkgutil.iter_modules())
+
+
+if "MJXSWARM_TEST_FAST_COMPILE" not in os.environ and _cuda_plugin():
+    os.environ["MJXSWARM_TEST_FAST_COMPILE"] = "0"
+FAST_COMPILE = os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0"
+XLA_LEVEL = int(os.environ.get("MJXSWARM_TEST_XLA_LEVEL", "0")) if FAST_COMPILE else 2
+
+if os.environ.get("MJXSWARM_TEST_FUSION_EMITTERS") not in ("0", "1") and FAST_COMPILE:
     # asked once: pytest-xdist's workers inherit the answer
     os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] = "0" if _xla_knows(_NO_EMITTERS) else "1"
-TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={os.environ.get('MJXSWARM_TEST_XLA_LEVEL', '1')}"
+TEST_XLA_FLAGS = (f"--xla_backend_optimization_level={XLA_LEVEL}"
                   + ("" if os.environ["MJXSWARM_TEST_FUSION_EMITTERS"] == "1" else f" {_NO_EMITTERS}")
-                  if os.environ.get("MJXSWARM_TEST_FAST_COMPILE", "1") != "0" else "")
+                  if FAST_COMPILE else "")
 os.environ["MJXSWARM_TEST_XLA_FLAGS"] = TEST_XLA_FLAGS
 if TEST_XLA_FLAGS and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
@@ -147,3 +162,31 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         files.setdefault(item.path.name, len(files))
     items.sort(key=lambda item: (-FILE_COST.get(item.path.name, 0), files[item.path.name]))
+
+
+# Tests marked `xla_optimised` compare two programs bit for bit, which holds only where XLA
+# runs its optimising passes (level >= 1): at a lower session level each runs in a pytest
+# process of its own at level 1 (a few seconds of start-up each), and passes, fails or
+# skips with it.
+def pytest_pyfunc_call(pyfuncitem):
+    if pyfuncitem.get_closest_marker("xla_optimised") is None or XLA_LEVEL >= 1:
+        return None
+    import subprocess
+    import sys
+
+    import pytest
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("PYTEST_XDIST") and k != "MJXSWARM_TEST_CPU_REPORT"}
+    env["MJXSWARM_TEST_XLA_LEVEL"] = "1"
+    env["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "").replace(TEST_XLA_FLAGS, "").strip()
+    cmd = [sys.executable, "-m", "pytest", pyfuncitem.nodeid, "-o", "addopts=", "-p", "no:cacheprovider",
+           "-q", "-rs"]
+    run = subprocess.run(cmd, cwd=pyfuncitem.config.rootpath, env=env, capture_output=True, text=True)
+    out = run.stdout + run.stderr
+    if run.returncode == 0 and " passed" in out:
+        return True
+    if run.returncode == 0 and " skipped" in out:
+        why = [line for line in out.splitlines() if line.startswith("SKIPPED")] or [out.strip()]
+        pytest.skip(f"at XLA level 1: {why[0]}")
+    raise AssertionError(f"at XLA level 1 in a process of its own ({' '.join(cmd)}), "
+                         f"exit {run.returncode}:\n{out[-6000:]}")

@@ -87,6 +87,7 @@ def test_cell_lists_hold_every_object_within_reach_once():
             assert set(np.flatnonzero(d[i] <= lay.robots.reach)) <= set(real)
 
 
+@pytest.mark.xla_optimised
 @pytest.mark.parametrize("variant", ["default", pytest.param("sticky", marks=pytest.mark.slow)])
 def test_ir_reception_and_camera_equal_all_pairs_on_random_scenes(variant):
     b = 24
@@ -134,6 +135,7 @@ def test_ir_reception_and_camera_equal_all_pairs_on_random_scenes(variant):
         assert (np.asarray(lo) != 0).mean() > 0.05
 
 
+@pytest.mark.xla_optimised
 def test_contact_pushes_equal_all_pairs_in_crowds_and_at_walls():
     pose, ev, _ = _scenes(3, 30, crowd=0.9)
     xy = pose[..., :2]

@@ -117,6 +117,7 @@ def test_camera_masks_gpu_form_equals_cpu_form():
     assert np.count_nonzero(np.asarray(cpu[0]) | np.asarray(cpu[1])) > n // 2  # colours are seen
 
 
+@pytest.mark.xla_optimised
 def test_whole_run_gpu_forms_equal_cpu_forms():
     config = mx.Config(horizon_s=20.0)
     p = presets.get("fig9a").params
