@@ -20,7 +20,7 @@ import numpy as np
 from . import execution
 from .bitmask import ZERO, below, low_bits
 from .config import Config
-from .numerics import argmin_first, chain_or, materialise, select
+from .numerics import argmin_first, chain_or, fold, materialise, select
 
 
 def focal_px(config: Config) -> float:
@@ -194,6 +194,60 @@ def _cpu_masks(config: Config, key, seen, first, last, label) -> tuple[jax.Array
         hidden = chain_or(jnp.where(nearer, word[..., None, :], ZERO), axis=-1)  # (..., M)
         visible = word[..., :m] & ~hidden
         out.append(chain_or(jnp.where(colour, visible[..., None, :], ZERO), axis=-1))  # (..., C)
+    return out[0], out[1]
+
+
+def batch_minor_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
+                      events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """`arena_camera_masks` of B arenas at once, with the arena axis last (innermost):
+    poses (R, 3, B), events_xy (M, 2, B), events_colour (M, B) int. Returns (lo, hi),
+    each (R, C, B) uint32, the same words as `arena_camera_masks` of each arena.
+
+    Execution plan "batch_minor" (CPUs, `sensing.all_stimuli` under vmap): the same
+    operations on the same values as `camera_masks` with `_cpu_masks`, laid out as
+    (observer, object, arena) so that every elementwise loop runs over the B arenas
+    (the vector units' width) rather than over the K = M + R objects. The occlusion and
+    colour ORs are static chains over objects and events (each term a (R, M, B) or
+    (R, B) array): bitwise ORs, exact in any order.
+    """
+    poses = jnp.asarray(poses, jnp.float32)
+    events_xy = jnp.asarray(events_xy, jnp.float32)
+    m, r = events_xy.shape[0], poses.shape[0]
+    k = m + r
+    centres = jnp.concatenate([events_xy, poses[:, :2]], axis=0)               # (K, 2, B)
+    radius = np.concatenate([np.full(m, config.event_radius),
+                             np.full(r, config.robot_radius)]).astype(np.float32)[:, None]
+    top = np.concatenate([np.full(m, config.event_height),
+                          np.full(r, config.robot_height)]).astype(np.float32)[:, None]
+    label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
+                             jnp.zeros((r,) + events_colour.shape[1:], jnp.int32)])  # (K, B)
+    x, y = poses[:, 0:1], poses[:, 1:2]                                         # (R, 1, B)
+    # once per robot (each consumer would redo them per object: XLA's CPU sine and
+    # cosine are not vectorised)
+    c, s = materialise(jnp.cos(poses[:, 2:3]), jnp.sin(poses[:, 2:3]))
+    circles = circles_seen_from(config, x, y, c, s, centres[None, :, 0], centres[None, :, 1],
+                                radius)                                         # (R, K, B)
+    inside_event = circles[5] & (np.arange(k) < m)[:, None]
+    own = (poses[None, :, 0] - x) ** 2 + (poses[None, :, 1] - y) ** 2            # (R, R, B)
+    is_self = jnp.concatenate([jnp.zeros((r, m) + own.shape[2:], bool),
+                               own < config.robot_radius**2], axis=1)
+    excluded = inside_event | is_self
+    if math.isfinite(config.camera_range):   # a bounded view (Config.camera_range)
+        excluded = excluded | (circles[4] > config.camera_range)
+    seen, key = object_keys(config, circles, top, label, excluded)              # (R, K, B)
+    first, last = span_pixels(config, circles, radius)
+    key, start, stop = materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
+    out = []
+    for offset in (0, 32):   # the mask's low and high words
+        word = low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+        # an event's pixels that any nearer object j (key_j < key_k) covers are hidden
+        hidden = fold(jnp.bitwise_or, [jnp.where(key[:, j:j + 1] < key[:, :m], word[:, j:j + 1],
+                                                 ZERO) for j in range(k)])       # (R, M, B)
+        visible = word[:, :m] & ~hidden
+        out.append(jnp.stack([
+            fold(jnp.bitwise_or, [jnp.where(label[e] == colour + 1, visible[:, e], ZERO)
+                                  for e in range(m)])
+            for colour in range(config.n_colours)], axis=1))                    # (R, C, B)
     return out[0], out[1]
 
 

@@ -25,6 +25,13 @@ platform's default plan is fixed, so a platform's results do not change.
                 lowers on the platform; "unrolled": the same draws (the same bits) with
                 the hash written out (prng.py; CPUs, where JAX lowers it as a rolled
                 loop).
+    layout      "batch_major": the vmapped step as JAX batches it, the arena axis
+                outermost (every fusion's innermost loop runs over a few robots or
+                objects); "batch_minor": the hottest stages (the occluding camera and its
+                stimuli, the IR) computed under vmap with the arena axis innermost, through
+                `jax.custom_batching.custom_vmap` rules (sensing.py; CPUs, where the vector
+                units then run over arenas). The same operations on the same values:
+                the same bits.
     unroll      control steps per iteration of the episode's loop (4 for large batches on
                 GPUs: the loop's fixed cost spread over more steps; more compile time).
     mjx         the MJX backend's solver settings (a `Tuning`, also reachable as
@@ -64,6 +71,7 @@ REDUCTIONS = ("native", "chains")
 CAMERAS = ("xla", "kernel")
 NEIGHBOURS = ("all_pairs", "grid")
 RNGS = ("jax", "unrolled")
+LAYOUTS = ("batch_major", "batch_minor")
 # Smallest robot count per arena for which plan_for picks the neighbour grid (measured on
 # the 2-core CPU, benchmarks/bench_scaling.py, docs/performance.md "Swarm size").
 GRID_MIN_ROBOTS = 50
@@ -136,8 +144,11 @@ class Plan:
     respawn_slots: int = 0
     comm_reach: float = 0.4
     rng: str = "jax"
+    layout: str = "batch_major"
 
     def __post_init__(self) -> None:
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"Plan.layout={self.layout!r} is not allowed: one of {LAYOUTS}")
         if self.rng not in RNGS:
             raise ValueError(f"Plan.rng={self.rng!r} is not allowed: one of {RNGS}")
         if self.neighbours not in NEIGHBOURS:
@@ -182,14 +193,17 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
             raise ValueError(f"{name}={v!r} is out of range: an integer >= 1")
     per_device = math.ceil(batch / devices)
     gpu, large = platform == "gpu", per_device >= KERNEL_MIN_BATCH
+    grid = config.n_robots >= GRID_MIN_ROBOTS
     return Plan(
         reductions="native" if platform == "cpu" else "chains",
         materialise=platform == "cpu",
         camera="kernel" if gpu and devices == 1 and large and config.camera == "occlusion"
         and math.isinf(config.camera_range) else "xla",
         unroll=4 if gpu and large else 1,
-        neighbours="grid" if config.n_robots >= GRID_MIN_ROBOTS else "all_pairs",
+        neighbours="grid" if grid else "all_pairs",
         rng="unrolled" if platform == "cpu" else "jax",
+        # the all-pairs step only (the grid path's camera and IR have their own forms)
+        layout="batch_minor" if platform == "cpu" and not grid else "batch_major",
     )
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from . import camera_kernel, execution
 from .bitmask import and_, lowest_bit, pack_row, shift_right
 from .config import Config
+from .numerics import materialise
 from .camera import (arena_camera_masks, camera_masks, camera_row, focal_px,  # noqa: F401
                      interval_stimuli)
 from .ir import ir_readings, lut_reading  # noqa: F401
@@ -76,6 +77,40 @@ def all_stimuli(config: Config, poses: jax.Array, events_xy: jax.Array,
         # one kernel for the whole camera of the vmapped batch (camera_kernel.py); the plan
         # picks it on one GPU for large batches (it has no sharding rule)
         masks = camera_kernel.arena_masks(config, poses, events_xy, events_colour, min_batch=1)
+    elif execution.current().layout == "batch_minor":
+        return _batch_minor_stimuli(config)(poses, events_xy, events_colour)
     else:
         masks = arena_camera_masks(config, poses, events_xy, events_colour)
     return mask_stimuli(masks, config.camera_width)
+
+
+def _arena_axis_last(x: jax.Array, batched: bool, size: int) -> jax.Array:
+    """x with its leading arena axis (of `size`) moved last; broadcast there if unbatched."""
+    x = jnp.asarray(x)
+    return jnp.moveaxis(x, 0, -1) if batched else jnp.broadcast_to(x[..., None], x.shape + (size,))
+
+
+def _batch_minor_stimuli(config: Config):
+    """`all_stimuli` of the occluding camera for one arena (poses (R, 3), events_xy
+    (M, 2), events_colour (M,) -> size, centre (R, C)) whose vmap computes every arena
+    at once with the arena axis innermost (`camera.batch_minor_masks`, then
+    `mask_stimuli`, elementwise), the outputs moved back to (B, R, C): the same bits as
+    the vmapped per-arena form, which it is outside vmap (execution plan "batch_minor")."""
+    from .camera import batch_minor_masks
+
+    @jax.custom_batching.custom_vmap
+    def per_arena(poses, events_xy, events_colour):
+        masks = arena_camera_masks(config, poses, events_xy, events_colour)
+        return mask_stimuli(masks, config.camera_width)
+
+    @per_arena.def_vmap
+    def _rule(axis_size, in_batched, poses, events_xy, events_colour):
+        args = [_arena_axis_last(a, b, axis_size)
+                for a, b in zip((poses, events_xy, events_colour), in_batched)]
+        masks = batch_minor_masks(config, *args)                                  # (R, C, B)
+        # computed once, arena axis innermost, then transposed (else the transposing
+        # copy redoes the run finder per output, in its layout)
+        size, centre = materialise(*mask_stimuli(masks, config.camera_width))  # (R, C, B)
+        return (jnp.moveaxis(size, -1, 0), jnp.moveaxis(centre, -1, 0)), (True, True)
+
+    return per_arena

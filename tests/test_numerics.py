@@ -25,7 +25,7 @@ def _both(fn, *args):
 def test_default_plans_follow_platform_devices_and_per_device_batch():
     c = mx.Config()
     assert CPU_FORM == Plan(reductions="native", materialise=True, camera="xla", unroll=1,
-                            rng="unrolled")
+                            rng="unrolled", layout="batch_minor")
     assert GPU_FORM == Plan(reductions="chains", materialise=False, camera="xla", unroll=1)
     big = plan_for(c, 65536, 1, "gpu")
     assert (big.camera, big.unroll) == ("kernel", 4)
