@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_LUT_VALUE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config
-from .geometry import ray_circle_distance, ray_wall_distance
-from .numerics import chain_min
+from .geometry import ray_circle_crossing, ray_circle_distance, ray_wall_distance
+from .numerics import chain_min, fold, materialise
 
 
 def ir_readings(config: Config, poses: jax.Array) -> jax.Array:
@@ -29,6 +29,31 @@ def ir_readings(config: Config, poses: jax.Array) -> jax.Array:
     to_robots = jnp.where(own, jnp.inf, to_robots)
     to_wall = ray_wall_distance(origin, (ux, uy), config.arena_size / 2)
     dist = jnp.minimum(chain_min(to_robots, axis=-1), to_wall)
+    if config.ir_table == "world":
+        return lut_reading(dist, IR_WORLD_DISTANCE, IR_WORLD_VALUE)
+    return lut_reading(dist)
+
+
+def batch_minor_readings(config: Config, poses: jax.Array) -> jax.Array:
+    """`ir_readings` of B arenas at once with the arena axis last: poses (R, 3, B) ->
+    (R, 8, B), the same values (the same operations, laid out as (robot, sensor, other
+    robot, arena) so that XLA's CPU loops run over the arenas; execution plan
+    "batch_minor", `sensing.ir_readings` under vmap). The minimum over the other robots
+    is a static chain (exact in any order)."""
+    n = poses.shape[0]
+    # once per robot (each consumer would redo them per sensor and robot)
+    c, s = materialise(jnp.cos(poses[:, 2:3]), jnp.sin(poses[:, 2:3]))         # (R, 1, B)
+    hc = np.cos(IR_HEADINGS).astype(np.float32)[:, None]
+    hs = np.sin(IR_HEADINGS).astype(np.float32)[:, None]
+    ux, uy = c * hc - s * hs, s * hc + c * hs                                   # (R, 8, B)
+    origin = (poses[:, 0:1] + config.robot_radius * ux, poses[:, 1:2] + config.robot_radius * uy)
+    to_robots = ray_circle_crossing(origin[0][:, :, None], origin[1][:, :, None],
+                                    ux[:, :, None], uy[:, :, None], poses[None, None, :, 0],
+                                    poses[None, None, :, 1], config.robot_radius)  # (R,8,R,B)
+    own = np.eye(n, dtype=bool)[:, None, :, None]
+    to_robots = jnp.where(own, jnp.inf, to_robots)
+    to_wall = ray_wall_distance(origin, (ux, uy), config.arena_size / 2)
+    dist = jnp.minimum(fold(jnp.minimum, [to_robots[:, :, j] for j in range(n)]), to_wall)
     if config.ir_table == "world":
         return lut_reading(dist, IR_WORLD_DISTANCE, IR_WORLD_VALUE)
     return lut_reading(dist)
