@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config, Params
-from . import neighbours, prng
+from . import execution, neighbours, prng
 from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, materialise, select
 
 
@@ -45,12 +45,15 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     draw; then the positions (S, 2) and colours (S,).
     """
     if only is None:
-        bits = jax.random.bits(key, shape + (SPAWN_CANDIDATES + 1,), jnp.uint32)
+        # with the plan's layout "batch_minor" (CPUs) hashed with the arena axis
+        # innermost and materialised there (prng.bits)
+        bits = prng.bits(key, shape + (SPAWN_CANDIDATES + 1,))
     else:
         bits = rows_of_bits(key, shape[0], SPAWN_CANDIDATES + 1, only)
-    # computed once on CPUs (Plan.materialise): else each consumer (the clear test for
-    # every robot, the picks of x and y, the colour) redoes the hash
-    bits = materialise(bits)
+    if only is not None or execution.current().layout != "batch_minor":
+        # computed once on CPUs (Plan.materialise): else each consumer (the clear test
+        # for every robot, the picks of x and y, the colour) redoes the hash
+        bits = materialise(bits)
     half = config.arena_size / 2 - config.spawn_margin
     cand = bits[..., :SPAWN_CANDIDATES]
 

@@ -24,6 +24,7 @@ from jax import lax
 import jax.extend.random as _jex_random
 
 from . import execution
+from .numerics import materialise
 
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 
@@ -103,6 +104,33 @@ def key(k: jax.Array) -> jax.Array:
     if jnp.issubdtype(k.dtype, jax.dtypes.prng_key):
         return k
     return jax.random.wrap_key_data(k, impl=UNROLLED)
+
+
+def bits(k: jax.Array, shape: tuple) -> jax.Array:
+    """jax.random.bits(k, shape, uint32) for one arena's key k (a key of `key`, or raw).
+    Under vmap with the execution plan's layout "batch_minor" (CPUs, with Plan.rng
+    "unrolled") every arena's hash at once with the arena axis innermost (the counters
+    (*shape, 1) against the keys' words (B,), so that XLA's CPU loops run over arenas),
+    then moved back to (B, *shape): the same bits. Elsewhere jax.random.bits itself."""
+    plan = execution.current()
+    if plan.layout != "batch_minor" or plan.rng != "unrolled" \
+            or not jax.config.jax_threefry_partitionable:
+        return jax.random.bits(k, shape, jnp.uint32)
+    shape = tuple(shape)
+
+    @jax.custom_batching.custom_vmap
+    def per_arena(data):
+        return jax.random.bits(jax.random.wrap_key_data(data, impl=UNROLLED), shape, jnp.uint32)
+
+    @per_arena.def_vmap
+    def _rule(axis_size, in_batched, data):
+        if not in_batched[0]:
+            data = jnp.broadcast_to(data, (axis_size,) + data.shape)
+        counts1, counts2 = _iota_2x32(shape)
+        hi, lo = threefry2x32(data[:, 0], data[:, 1], counts1[..., None], counts2[..., None])
+        return jnp.moveaxis(materialise(hi ^ lo), -1, 0), True                 # (B, *shape)
+
+    return per_arena(raw(k))
 
 
 def raw(k: jax.Array) -> jax.Array:
