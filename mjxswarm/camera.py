@@ -237,9 +237,12 @@ def batch_minor_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
     seen, key = object_keys(config, circles, top, label, excluded)              # (R, K, B)
     first, last = span_pixels(config, circles, radius)
     key, start, stop = materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
+    # the mask's low and high words of each object's span, computed once (each term of
+    # the chains below would redo them)
+    words = materialise(*[low_bits(jnp.clip(stop - offset, 0, 32))
+                          & ~low_bits(jnp.clip(start - offset, 0, 32)) for offset in (0, 32)])
     out = []
-    for offset in (0, 32):   # the mask's low and high words
-        word = low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+    for word in words:
         # an event's pixels that any nearer object j (key_j < key_k) covers are hidden
         hidden = fold(jnp.bitwise_or, [jnp.where(key[:, j:j + 1] < key[:, :m], word[:, j:j + 1],
                                                  ZERO) for j in range(k)])       # (R, M, B)
