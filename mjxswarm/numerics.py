@@ -167,37 +167,14 @@ def materialise(*arrays: jax.Array) -> jax.Array | tuple[jax.Array, ...]:
     CPU). On a GPU recomputing is cheaper than the scatter, so there it returns its
     arguments as they are. Each array's leading axis is scattered onto (a copy: the
     same bits)."""
-    plan = execution.current()
-    if not plan.materialise:
+    if not execution.current().materialise:
         return arrays if len(arrays) != 1 else arrays[0]
-    scatter = _scatter_batch_axis if plan.layout == "batch_minor" else _scatter_leading
-    out = [scatter(jnp.asarray(a)) for a in arrays]
+    out = []
+    for a in arrays:
+        a = jnp.asarray(a)
+        index = jnp.arange(a.shape[0])
+        out.append(jnp.zeros_like(a).at[index].set(a, unique_indices=True))
     return tuple(out) if len(out) != 1 else out[0]
-
-
-def _scatter_leading(a: jax.Array) -> jax.Array:
-    """a copied by a scatter onto its leading axis (computed once: see `materialise`)."""
-    if a.ndim == 0:
-        a = a[None]
-        return jnp.zeros_like(a).at[jnp.arange(1)].set(a, unique_indices=True)[0]
-    return jnp.zeros_like(a).at[jnp.arange(a.shape[0])].set(a, unique_indices=True)
-
-
-@jax.custom_batching.custom_vmap
-def _scatter_batch_axis(a: jax.Array) -> jax.Array:
-    """`_scatter_leading`, but under vmap onto the arena (batch) axis itself (execution
-    plan layout "batch_minor", CPUs): a scatter onto a per-arena axis is, under vmap, one
-    onto a middle axis, and XLA's CPU compiler then writes its updates (with their
-    producer's arithmetic) in a transposed layout; onto the batch axis the layout stays.
-    A copy either way: the same values."""
-    return _scatter_leading(a)
-
-
-@_scatter_batch_axis.def_vmap
-def _scatter_batch_axis_rule(axis_size, in_batched, a):
-    if not in_batched[0]:
-        return _scatter_leading(a), False
-    return jnp.zeros_like(a).at[jnp.arange(axis_size)].set(a, unique_indices=True), True
 
 
 def take_or_zero(values: jax.Array, index: jax.Array) -> jax.Array:
