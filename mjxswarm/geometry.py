@@ -22,17 +22,9 @@ def ray_circle_distance(origin: tuple, direction: tuple, centres: jax.Array,
     # Components as separate arrays: XLA's CPU backend runs sums over size-2 axes as slow
     # calls, and on GPUs stacking and slicing them costs a kernel of its own.
     ux, uy = direction
-    return ray_circle_crossing(origin[0][..., None], origin[1][..., None], ux[..., None],
-                               uy[..., None], centres[:, 0], centres[:, 1], radius)
-
-
-def ray_circle_crossing(ox: jax.Array, oy: jax.Array, dx: jax.Array, dy: jax.Array,
-                        cx: jax.Array, cy: jax.Array, radius: jax.Array) -> jax.Array:
-    """`ray_circle_distance` with every argument broadcast together, in any layout: rays
-    from (ox, oy) along unit vectors (dx, dy) to circles centred at (cx, cy) with
-    `radius` (m); distance (m), inf where a ray misses, 0 from inside."""
-    rx = cx - ox
-    ry = cy - oy
+    dx, dy = ux[..., None], uy[..., None]                                      # (..., 1)
+    rx = centres[:, 0] - origin[0][..., None]                                  # (..., K)
+    ry = centres[:, 1] - origin[1][..., None]
     along = rx * dx + ry * dy
     dist2 = rx * rx + ry * ry
     r2 = jnp.asarray(radius) ** 2

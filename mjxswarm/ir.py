@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_LUT_VALUE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config
-from .geometry import ray_circle_crossing, ray_circle_distance, ray_wall_distance
+from .geometry import ray_circle_distance, ray_wall_distance
 from .numerics import chain_min, fold, materialise
 
 
@@ -34,6 +34,23 @@ def ir_readings(config: Config, poses: jax.Array) -> jax.Array:
     return lut_reading(dist)
 
 
+def _ray_circle_crossing(ox, oy, dx, dy, cx, cy, radius):
+    """`geometry.ray_circle_distance` with every argument broadcast together (any layout):
+    rays from (ox, oy) along unit vectors (dx, dy) to circles centred at (cx, cy) with
+    `radius` (m); distance (m), inf where a ray misses, 0 from inside. Its operations in
+    its order, for the same bits (tests/test_numerics.py compares them)."""
+    rx = cx - ox
+    ry = cy - oy
+    along = rx * dx + ry * dy
+    dist2 = rx * rx + ry * ry
+    r2 = jnp.asarray(radius) ** 2
+    disc = r2 - (dist2 - along**2)
+    t = along - jnp.sqrt(jnp.maximum(disc, 0.0))
+    inside = dist2 < r2
+    hit = (disc >= 0.0) & (t >= 0.0)
+    return jnp.where(inside, 0.0, jnp.where(hit, t, jnp.inf))
+
+
 def batch_minor_readings(config: Config, poses: jax.Array) -> jax.Array:
     """`ir_readings` of B arenas at once with the arena axis last: poses (R, 3, B) ->
     (R, 8, B), the same values (the same operations, laid out as (robot, sensor, other
@@ -47,9 +64,9 @@ def batch_minor_readings(config: Config, poses: jax.Array) -> jax.Array:
     hs = np.sin(IR_HEADINGS).astype(np.float32)[:, None]
     ux, uy = c * hc - s * hs, s * hc + c * hs                                   # (R, 8, B)
     origin = (poses[:, 0:1] + config.robot_radius * ux, poses[:, 1:2] + config.robot_radius * uy)
-    to_robots = ray_circle_crossing(origin[0][:, :, None], origin[1][:, :, None],
-                                    ux[:, :, None], uy[:, :, None], poses[None, None, :, 0],
-                                    poses[None, None, :, 1], config.robot_radius)  # (R,8,R,B)
+    to_robots = _ray_circle_crossing(origin[0][:, :, None], origin[1][:, :, None],
+                                     ux[:, :, None], uy[:, :, None], poses[None, None, :, 0],
+                                     poses[None, None, :, 1], config.robot_radius)  # (R,8,R,B)
     own = np.eye(n, dtype=bool)[:, None, :, None]
     to_robots = jnp.where(own, jnp.inf, to_robots)
     to_wall = ray_wall_distance(origin, (ux, uy), config.arena_size / 2)
