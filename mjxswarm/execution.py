@@ -27,11 +27,13 @@ platform's default plan is fixed, so a platform's results do not change.
                 loop).
     layout      "batch_major": the vmapped step as JAX batches it, the arena axis
                 outermost (every fusion's innermost loop runs over a few robots or
-                objects); "batch_minor": the hottest stages (the occluding camera and its
-                stimuli, the IR) computed under vmap with the arena axis innermost, through
-                `jax.custom_batching.custom_vmap` rules (sensing.py; CPUs, where the vector
-                units then run over arenas). The same operations on the same values:
-                the same bits.
+                objects); "batch_minor": the occluding camera with its stimuli and the
+                respawn's random bits computed under vmap with the arena axis innermost,
+                through `jax.custom_batching.custom_vmap` rules (sensing.py, prng.py;
+                CPUs, where the vector units then run over arenas). The same operations
+                on the same values: the same bits (integer outputs; the IR readings, whose
+                batch-minor form rounded differently in the last bit at XLA's default
+                optimisation level, stay batch-major).
     unroll      control steps per iteration of the episode's loop (4 for large batches on
                 GPUs: the loop's fixed cost spread over more steps; more compile time).
     mjx         the MJX backend's solver settings (a `Tuning`, also reachable as

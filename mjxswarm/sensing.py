@@ -19,8 +19,7 @@ from .config import Config
 from .numerics import materialise
 from .camera import (arena_camera_masks, camera_masks, camera_row, focal_px,  # noqa: F401
                      interval_stimuli)
-from .ir import batch_minor_readings, lut_reading
-from .ir import ir_readings as arena_ir_readings
+from .ir import ir_readings, lut_reading  # noqa: F401
 
 __all__ = ["all_stimuli", "stimuli", "mask_stimuli", "pack_row", "camera_masks", "camera_row",
            "arena_camera_masks", "interval_stimuli", "focal_px", "ir_readings", "lut_reading"]
@@ -83,25 +82,6 @@ def all_stimuli(config: Config, poses: jax.Array, events_xy: jax.Array,
     else:
         masks = arena_camera_masks(config, poses, events_xy, events_colour)
     return mask_stimuli(masks, config.camera_width)
-
-
-def ir_readings(config: Config, poses: jax.Array) -> jax.Array:
-    """(R, 8) IR values of every robot of one arena, poses (R, 3) (`ir.ir_readings`);
-    under vmap with the execution plan's layout "batch_minor" (CPUs) all arenas at once
-    with the arena axis innermost (`ir.batch_minor_readings`, the same values)."""
-    if execution.current().layout != "batch_minor":
-        return arena_ir_readings(config, poses)
-
-    @jax.custom_batching.custom_vmap
-    def per_arena(poses):
-        return arena_ir_readings(config, poses)
-
-    @per_arena.def_vmap
-    def _rule(axis_size, in_batched, poses):
-        readings = batch_minor_readings(config, _arena_axis_last(poses, in_batched[0], axis_size))
-        return jnp.moveaxis(readings, -1, 0), True                               # (B, R, 8)
-
-    return per_arena(poses)
 
 
 def _arena_axis_last(x: jax.Array, batched: bool, size: int) -> jax.Array:

@@ -164,10 +164,10 @@ def test_a_users_plan_reaches_simulate():
 
 def test_batch_minor_layout_gives_the_same_bits():
     """Plan.layout "batch_minor" (the CPU's default for all pairs): under vmap the camera's
-    stimuli, the IR readings and the respawn bits are computed with the arena axis
-    innermost (custom_vmap rules); on random scenes, including crowded ones and both IR
-    tables, every output has the bits of the batch-major form (outside vmap it is the
-    per-arena form itself, which the unbatched tests run)."""
+    stimuli and the respawn bits are computed with the arena axis innermost (custom_vmap
+    rules); on random scenes, including crowded ones, a bounded and an unbounded view,
+    every output has the bits of the batch-major form (outside vmap it is the per-arena
+    form itself, which the unbatched tests run)."""
     import jax.numpy as jnp
     from mjxswarm import prng
     assert CPU_FORM.layout == "batch_minor" and GPU_FORM.layout == "batch_major"
@@ -182,15 +182,11 @@ def test_batch_minor_layout_gives_the_same_bits():
     colour = rng.integers(0, 3, (b, 10)).astype(np.int32)
     keys = jax.vmap(lambda r: mx.run_key(1, 2, r))(jnp.arange(b, dtype=jnp.uint32))
     major = CPU_FORM.replace(layout="batch_major")
-    # the reference model's camera (bounded here) and IR table, then the default's IR
-    for config, camera in ((mx.Config.reference().replace(camera_range=0.9), True),
-                           (mx.Config(), False)):
-        def stages(p, e, c, k, config=config, camera=camera):
-            if not camera:
-                return (sensing.ir_readings(config, p),)
+    # the reference model's camera (bounded here), then the default's
+    for config in (mx.Config.reference().replace(camera_range=0.9), mx.Config()):
+        def stages(p, e, c, k, config=config):
             size, centre = sensing.all_stimuli(config, p, e, c)
-            return (size, centre, sensing.ir_readings(config, p),
-                    prng.bits(jax.random.split(prng.key(k), 3)[2], (10, 5)))
+            return size, centre, prng.bits(jax.random.split(prng.key(k), 3)[2], (10, 5))
         outs = []
         for plan in (major, CPU_FORM):
             with execution.active(plan):
@@ -199,4 +195,4 @@ def test_batch_minor_layout_gives_the_same_bits():
         for got, want in zip(outs[1], outs[0]):
             assert got.shape == want.shape and np.array_equal(got.view(np.uint32),
                                                               want.view(np.uint32))
-        assert np.count_nonzero(outs[0][0]) > b or not camera   # colours are seen
+        assert np.count_nonzero(outs[0][0]) > b   # colours are seen
