@@ -98,7 +98,9 @@ def stages(batch: int, reps: int = 20) -> None:
 
     time_it("full step", lambda s: mx.step(c, p, s)[0], st)
     time_it("sense", lambda s: mx.sim.sense(c, p, s), st)
-    # the camera alone: per-colour masks of every robot, then their stimuli
+    # the camera with its stimuli as the step computes them (with the plan's layout:
+    # batch-minor on CPUs), then the batch-major camera alone and the stimuli alone
+    time_it("cam+stimuli", lambda s: sensing.all_stimuli(c, s.pose, s.events_xy, s.events_colour), st)
     time_it("camera", lambda s: sensing.arena_camera_masks(c, s.pose, s.events_xy, s.events_colour), st)
     masks = jax.jit(jax.vmap(lambda s: sensing.arena_camera_masks(c, s.pose, s.events_xy, s.events_colour)))(st)
     time_it("stimuli", lambda m: sensing.mask_stimuli(m, c.camera_width), masks)
