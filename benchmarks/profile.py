@@ -114,6 +114,71 @@ def stages(batch: int, reps: int = 20) -> None:
                                                s.events_colour, s.events_work), st)
 
 
+# One H100 SXM5 80GB HBM3 (NVIDIA's data sheet): HBM3 3.35 TB/s (a device-to-device copy
+# reaches about 3.0 TB/s on the lent cards, docs/performance.md); 132 SMs at 1.98 GHz:
+# FP32 128 lanes/SM/clock (3.3e13 elementwise ops/s, an FMA counting once), INT32 64
+# (1.7e13/s), special-function units 16 (4.2e12 transcendentals/s).
+H100 = {"bytes_per_s": 3.0e12, "ops_per_s": 3.3e13, "int_ops_per_s": 1.7e13,
+        "transcendentals_per_s": 4.2e12}
+
+
+def roofline(batch: int) -> list[dict]:
+    """Per stage of the step (each vmapped over `batch` arenas under the GPU plan, the
+    camera in its XLA form: the Pallas kernel cannot be lowered without a GPU): XLA's cost
+    analysis per arena-step (elementwise ops of any dtype, transcendentals; bytes of the
+    unfused program, where every op reads and writes memory, and after XLA's fusion, here
+    the CPU compiler's), the bytes of the stage's inputs and outputs (what one kernel per
+    stage would move), and the arena-steps/s each count allows on one H100 (H100 above)."""
+    c = mx.Config()
+    p = presets.get("fig9a").params
+    _, keys = _batch(batch)
+    plan = mx.plan_for(c, batch, platform="gpu").replace(camera="xla", unroll=1)
+    with mx.execution.active(plan):
+        st = jax.jit(jax.vmap(lambda k: mx.reset(c, p, k)))(keys)
+        seen = jax.jit(jax.vmap(lambda s: mx.sim.sense(c, p, s)))(st)
+        decision = jax.jit(jax.vmap(lambda s, q, k: mx.controller.decide(
+            c, p, s, q.stimulus, q.modulated, k)))(st, seen, keys)
+    rows = []
+
+    def cost(name, f, *args):
+        def planned(*a):
+            with mx.execution.active(plan):
+                return f(*a)
+        lowered = jax.jit(jax.vmap(planned)).lower(*args)
+        unfused = lowered.cost_analysis()
+        fused = lowered.compile().cost_analysis()
+        out = jax.eval_shape(jax.vmap(planned), *args)
+        io = sum(np.dtype(x.dtype).itemsize * np.prod(x.shape)
+                 for x in jax.tree_util.tree_leaves((args, out)))
+        row = {"stage": name, "ops": unfused["flops"] / batch,
+               "transcendentals": unfused.get("transcendentals", 0.0) / batch,
+               "bytes_unfused": unfused["bytes accessed"] / batch,
+               "bytes_fused_cpu": fused["bytes accessed"] / batch, "bytes_io": float(io) / batch}
+        row["ceiling_bytes_io"] = H100["bytes_per_s"] / row["bytes_io"]
+        row["ceiling_ops"] = H100["ops_per_s"] / max(row["ops"], 1.0)
+        row["ceiling_transcendentals"] = (H100["transcendentals_per_s"] / row["transcendentals"]
+                                          if row["transcendentals"] else float("inf"))
+        rows.append(row)
+        print(f"{name:12s} ops {row['ops']:9.0f}  transc {row['transcendentals']:6.0f}  bytes: "
+              f"unfused {row['bytes_unfused']:8.0f}, fused (CPU) {row['bytes_fused_cpu']:7.0f}, "
+              f"in+out {row['bytes_io']:6.0f}  | H100 ceilings: in+out bytes "
+              f"{row['ceiling_bytes_io']:.1e}, ops {row['ceiling_ops']:.1e}, "
+              f"transc {row['ceiling_transcendentals']:.1e} arena-steps/s", flush=True)
+
+    cost("full step", lambda s: mx.step(c, p, s)[0], st)
+    cost("sense", lambda s: mx.sim.sense(c, p, s), st)
+    cost("cam+stimuli", lambda s: sensing.all_stimuli(c, s.pose, s.events_xy, s.events_colour), st)
+    cost("ir", lambda s: sensing.ir_readings(c, s.pose), st)
+    cost("comms", lambda s: comms.hear(c, p, s), st)
+    cost("decide", lambda s, q, k: mx.controller.decide(c, p, s, q.stimulus, q.modulated, k),
+         st, seen, keys)
+    cost("act", lambda d, q: mx.controller.act(c, p, d, q.centre, q.ir), decision, seen)
+    cost("physics", lambda s: mx.sim.move(c, s, jnp.ones((c.n_robots, 2)) * 300), st)
+    cost("events", lambda s: events.process(c, p, s.key, s.pose[:, :2], s.events_xy,
+                                            s.events_colour, s.events_work), st)
+    return rows
+
+
 def rate(batch: int, steps: int, repeats: int) -> None:
     """bench_sim's measurement (compile apart, one warm-up, median of `repeats` calls)
     plus the CPU time of this process per arena-step (all of XLA's threads): on a
@@ -205,6 +270,10 @@ def main() -> None:
     a_rate.add_argument("batch", type=int, nargs="?", default=1024)
     a_rate.add_argument("--steps", type=int, default=281)
     a_rate.add_argument("--repeats", type=int, default=3)
+    a_roof = sub.add_parser("roofline", help="ops and bytes per arena-step of each stage, "
+                            "and the H100 ceilings they imply (no GPU needed)")
+    a_roof.add_argument("batch", type=int, nargs="?", default=1024)
+    a_roof.add_argument("--json", help="also write the rows to this JSON file")
     a_cpu = sub.add_parser("cpu", help="CPU time of each stage inside the episode loop")
     a_cpu.add_argument("batch", type=int, nargs="?", default=1024)
     a_cpu.add_argument("--steps", type=int, default=20)
@@ -217,6 +286,11 @@ def main() -> None:
         trace(a.batch, a.dir, a.steps)
     elif a.what == "rate":
         rate(a.batch, a.steps, a.repeats)
+    elif a.what == "roofline":
+        rows = roofline(a.batch)
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump({"batch": a.batch, "h100": H100, "rows": rows}, f, indent=1)
     elif a.what == "cpu":
         cpu(a.batch, a.steps, a.top, a.dir)
     else:
