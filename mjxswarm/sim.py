@@ -324,8 +324,11 @@ def _chained_run_by_run(config, plan, params, keys, on_run=None) -> dict:
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _rollout(config, plan, params, key):
+    # the metrics in the same program: computed outside it, each of their operations
+    # would be a program of its own (about 50 compiles for a cold process)
     with execution.active(plan):
-        return _trajectory(config, params, key)
+        initial, final, traj = _trajectory(config, params, key)
+        return initial, final, traj, metrics.run_metrics(config, final)
 
 
 def _trajectory(config, params, key):
@@ -362,10 +365,19 @@ def rollout(config: Config, params: Params, key: jax.Array, plan: Plan | None = 
             f"horizon_s to at most {limit // per_step * config.dt:.6g} s, or use simulate "
             "(final states only)")
     plan = plan_for(config, 1) if plan is None else plan
-    initial, final, traj = _rollout(config, plan, params, key)
+    initial, final, traj, run_metrics = _rollout(config, plan, params, key)
     m = {k: np.asarray(v).item() for k, v in
-         metrics.columns(config, jax.device_get(metrics.run_metrics(config, final))).items()}
+         metrics.columns(config, jax.device_get(run_metrics)).items()}
     return Rollout(initial, final, traj, m)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _run_keys(seed: int, settings: jax.Array, runs: jax.Array) -> jax.Array:
+    """`run_key(seed, settings[i], runs[i])` for every i, in one compiled program
+    (settings, runs: uint32 arrays of one shape S; returns S + (2,)). Called eagerly, each
+    operation of the vmapped run_key would be compiled as a program of its own."""
+    return jnp.vectorize(lambda si, ri: run_key(seed, si, ri), signature="(),()->(k)")(
+        settings, runs)
 
 
 # Run keys fold 32-bit words: seeds, setting ids and run numbers are in 0 .. 2**32 - 1
@@ -583,7 +595,7 @@ def compile_evaluate(config: Config, batch: int, devices: int | None = None,
     if not isinstance(batch, (int, np.integer)) or batch < 1:
         raise ValueError(f"batch={batch!r} is out of range: allowed an integer >= 1")
     params = Params.stack([Params()] * int(batch))
-    keys = jax.vmap(lambda r: run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
+    keys = _run_keys(0, np.zeros(batch, np.uint32), np.arange(batch, dtype=np.uint32))
     n_dev = _n_devices(devices)
     params, keys = _place(params, keys, n_dev)
     plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
@@ -650,8 +662,9 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     if batch is None and n:
         size = min(n, _calls_fit(config, _n_devices(devices)))
     flat = params[setting]
-    keys = jax.vmap(lambda si, ri: run_key(seed, si, ri))(
-        jnp.asarray(ids[setting], jnp.uint32), jnp.asarray(run, jnp.uint32))
+    # on the host: the calls below take rows of it (numpy indexing: no program per call)
+    keys = np.asarray(_run_keys(seed, np.asarray(ids[setting], np.uint32),
+                               np.asarray(run, np.uint32)))
     if segments is None:
         segments = 1 if progress is None or not n else execution.segments_for(
             config, size, _n_devices(devices))
@@ -703,8 +716,8 @@ def _chained_rows(config, params, setting, run, ids, seed, plan=None, progress=N
     its setting's id, its run number) and its parameters, whatever rows are asked with it."""
     needed = np.unique(setting)
     k = int(run.max()) + 1
-    keys = jax.vmap(lambda si: jax.vmap(lambda ri: run_key(seed, si, ri))(
-        jnp.arange(k, dtype=jnp.uint32)))(jnp.asarray(ids[needed], jnp.uint32))
+    keys = _run_keys(seed, np.repeat(np.asarray(ids[needed], np.uint32)[:, None], k, 1),
+                    np.tile(np.arange(k, dtype=np.uint32), (len(needed), 1)))
     plan = plan_for(config, len(needed)) if plan is None else plan
     if progress is None:
         out = _evaluate_chained(config, plan, params[needed], keys)

@@ -79,3 +79,35 @@ def test_flag_off_leaves_the_folder_alone(monkeypatch, tmp_path):
     compile_cache.add_flag(parser)
     assert compile_cache.from_args(parser.parse_args(["--no-compile-cache"])) is None
     assert not (tmp_path / "c").exists()
+
+
+COUNT = r"""
+import json, sys
+import jax
+misses = [0]
+def listen(name, **kw):
+    if name == "/jax/compilation_cache/cache_misses": misses[0] += 1
+jax.monitoring.register_event_listener(listen)
+import mjxswarm as mx
+from mjxswarm import compile_cache, presets
+compile_cache.enable(sys.argv[1])
+config = mx.Config(horizon_s=0.5)
+mx.simulate(config, "fig9a", runs=2)
+simulate = misses[0]
+key = mx.run_key(0, 0, 0)
+before = misses[0]
+mx.rollout(config, presets.get("fig9a").params, key)
+print(json.dumps(dict(simulate=simulate, rollout=misses[0] - before)))
+"""
+
+
+def test_a_cold_process_compiles_few_programs(tmp_path):
+    """A first `simulate` and `rollout` in a fresh process compile a handful of programs,
+    not one per operation of their host-side steps (run keys, the rollout's metrics: each
+    an XLA compile of its own when run eagerly, about 60 of them before; on a GPU every
+    one costs a cold process time)."""
+    out = subprocess.run([sys.executable, "-c", COUNT, str(tmp_path)], capture_output=True,
+                         text=True, check=True).stdout
+    counts = json.loads(out.strip().splitlines()[-1])
+    assert counts["simulate"] <= 4, counts
+    assert counts["rollout"] <= 2, counts
