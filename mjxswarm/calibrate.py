@@ -118,7 +118,7 @@ def fidelity_loss(config: Config, names: Sequence[str], values: Any, *, seed: in
     settings with |z| < 2 on both metrics, "means": {metric: (P, L)}}.
     """
     from .execution import plan_for
-    from .sim import _evaluate_chained, evaluate_fn, run_key
+    from .sim import _evaluate_chained, _run_keys, evaluate_fn
     _check_names(names, "names")
     values = np.atleast_2d(np.asarray(values, np.float64))
     if values.shape[1] != len(names):
@@ -140,7 +140,10 @@ def fidelity_loss(config: Config, names: Sequence[str], values: Any, *, seed: in
                 for row in values for b in base]
     params = Params.stack(settings)
     n_set = len(labels)
-    keys = jnp.stack([jnp.stack([run_key(seed, i, r) for r in range(runs)]) for i in range(n_set)])
+    # one program for the (L, K) keys (run_key called eagerly per run dispatched each of
+    # its operations, L x K times)
+    keys = _run_keys(seed, np.repeat(np.arange(n_set, dtype=np.uint32)[:, None], runs, 1),
+                     np.tile(np.arange(runs, dtype=np.uint32), (n_set, 1)))   # (L, K, 2)
     keys = jnp.tile(keys, (len(values), 1, 1))                        # (P * L, K, 2)
     if config.chain_runs:     # run k of a setting continues run k - 1's controllers
         m = _evaluate_chained(config, plan_for(config, len(settings)), params, keys)
