@@ -23,6 +23,13 @@ def below(n: jax.Array) -> jax.Array:
     return low_bits(jnp.clip(n[..., None] - np.array([0, 32], np.int32), 0, 32))
 
 
+def span_word(start: jax.Array, stop: jax.Array, offset: int) -> jax.Array:
+    """The uint32 word at bit `offset` (0: lo, 32: hi) of 64-bit masks with bits start ..
+    stop - 1 set; start, stop int32 in [0, 64] (an empty span where stop <= start). One
+    word at a time, for the CPU's forms (`below`'s pair shares its operations instead)."""
+    return low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+
+
 def shift_right(word: tuple[jax.Array, jax.Array], s: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Logical right shift of 64-bit masks held as (lo, hi) uint32 words; 0 <= s < 64
     (a Python int or an int array). JAX keeps 64-bit integers off by default."""

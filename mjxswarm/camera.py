@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import execution
-from .bitmask import ZERO, below, low_bits
+from .bitmask import ZERO, below, span_word
 from .config import Config
 from .numerics import argmin_first, chain_or, fold, materialise, select
 
@@ -122,6 +122,16 @@ def object_keys(config: Config, circles: tuple, top: jax.Array, label: jax.Array
     return seen, jnp.where(seen, key, _NO_HIT)
 
 
+def _object_table(config: Config, m: int, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) float32 radius and top height of the camera's K = m + r objects: the m
+    events, then the r robots."""
+    radius = np.concatenate([np.full(m, config.event_radius),
+                             np.full(r, config.robot_radius)]).astype(np.float32)
+    top = np.concatenate([np.full(m, config.event_height),
+                          np.full(r, config.robot_height)]).astype(np.float32)
+    return radius, top
+
+
 def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_xy: jax.Array,
                  events_colour: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Per colour, the analysed camera row's pixels of that colour, as 64-bit masks.
@@ -146,10 +156,7 @@ def camera_masks(config: Config, pose: jax.Array, robots_xy: jax.Array, events_x
     events_xy = jnp.asarray(events_xy, jnp.float32)
     m, r = events_xy.shape[0], robots_xy.shape[0]
     centres = jnp.concatenate([events_xy, robots_xy], axis=0)                   # (K, 2)
-    radius = np.concatenate([np.full(m, config.event_radius),
-                             np.full(r, config.robot_radius)]).astype(np.float32)
-    top = np.concatenate([np.full(m, config.event_height),
-                          np.full(r, config.robot_height)]).astype(np.float32)
+    radius, top = _object_table(config, m, r)
     label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
                              jnp.zeros(r, jnp.int32)])                           # 0 = grey robot
     circles = _circles(config, pose, centres, radius)                         # (..., K)
@@ -190,7 +197,7 @@ def _cpu_masks(config: Config, key, seen, first, last, label) -> tuple[jax.Array
     colour = label == jnp.arange(1, config.n_colours + 1)[:, None]               # (C, M)
     out = []
     for offset in (0, 32):   # the mask's low and high words
-        word = low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+        word = span_word(start, stop, offset)
         hidden = chain_or(jnp.where(nearer, word[..., None, :], ZERO), axis=-1)  # (..., M)
         visible = word[..., :m] & ~hidden
         out.append(chain_or(jnp.where(colour, visible[..., None, :], ZERO), axis=-1))  # (..., C)
@@ -215,10 +222,7 @@ def batch_minor_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
     m, r = events_xy.shape[0], poses.shape[0]
     k = m + r
     centres = jnp.concatenate([events_xy, poses[:, :2]], axis=0)               # (K, 2, B)
-    radius = np.concatenate([np.full(m, config.event_radius),
-                             np.full(r, config.robot_radius)]).astype(np.float32)[:, None]
-    top = np.concatenate([np.full(m, config.event_height),
-                          np.full(r, config.robot_height)]).astype(np.float32)[:, None]
+    radius, top = (a[:, None] for a in _object_table(config, m, r))             # (K, 1)
     label = jnp.concatenate([jnp.asarray(events_colour, jnp.int32) + 1,
                              jnp.zeros((r,) + events_colour.shape[1:], jnp.int32)])  # (K, B)
     x, y = poses[:, 0:1], poses[:, 1:2]                                         # (R, 1, B)
@@ -239,8 +243,7 @@ def batch_minor_masks(config: Config, poses: jax.Array, events_xy: jax.Array,
     key, start, stop = materialise(key, jnp.where(seen, first, 0), jnp.where(seen, last + 1, 0))
     # the mask's low and high words of each object's span, computed once (each term of
     # the chains below would redo them)
-    words = materialise(*[low_bits(jnp.clip(stop - offset, 0, 32))
-                          & ~low_bits(jnp.clip(start - offset, 0, 32)) for offset in (0, 32)])
+    words = materialise(*[span_word(start, stop, offset) for offset in (0, 32)])
     out = []
     for word in words:
         # an event's pixels that any nearer object j (key_j < key_k) covers are hidden

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config, Params
-from . import execution, neighbours, prng
+from . import neighbours, prng
 from .numerics import argmin_first, chain_all, chain_any, first_true, int_sum, materialise, select
 
 
@@ -44,16 +44,12 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     (index M: none; `neighbours.finishing`), the same bits as their rows of the whole
     draw; then the positions (S, 2) and colours (S,).
     """
+    # computed once on CPUs (Plan.materialise): else each consumer (the clear test for
+    # every robot, the picks of x and y, the colour) redoes the hash
     if only is None:
-        # with the plan's layout "batch_minor" (CPUs) hashed with the arena axis
-        # innermost and materialised there (prng.bits)
-        bits = prng.bits(key, shape + (SPAWN_CANDIDATES + 1,))
+        bits = prng.bits(key, shape + (SPAWN_CANDIDATES + 1,))   # (prng.bits materialises)
     else:
-        bits = rows_of_bits(key, shape[0], SPAWN_CANDIDATES + 1, only)
-    if only is not None or execution.current().layout != "batch_minor":
-        # computed once on CPUs (Plan.materialise): else each consumer (the clear test
-        # for every robot, the picks of x and y, the colour) redoes the hash
-        bits = materialise(bits)
+        bits = materialise(rows_of_bits(key, shape[0], SPAWN_CANDIDATES + 1, only))
     half = config.arena_size / 2 - config.spawn_margin
     cand = bits[..., :SPAWN_CANDIDATES]
 

@@ -54,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import camera as _camera
-from .bitmask import ZERO, low_bits
+from .bitmask import ZERO, span_word
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config, Params
 from .execution import Plan
 from .geometry import ray_wall_distance
@@ -543,7 +543,7 @@ def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Ar
     colour = label[:, None, :] == jnp.arange(1, config.n_colours + 1)[:, None]   # (R, C, L)
     out = []
     for offset in (0, 32):   # the mask's low and high words; ORs: exact in any order
-        word = low_bits(jnp.clip(stop - offset, 0, 32)) & ~low_bits(jnp.clip(start - offset, 0, 32))
+        word = span_word(start, stop, offset)
         hidden = chain_or(jnp.where(nearer, word[..., None, :], ZERO), axis=-1)
         visible = word & ~hidden
         out.append(chain_or(jnp.where(colour, visible[..., None, :], ZERO), axis=-1))

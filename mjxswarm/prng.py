@@ -111,11 +111,13 @@ def bits(k: jax.Array, shape: tuple) -> jax.Array:
     Under vmap with the execution plan's layout "batch_minor" (CPUs, with Plan.rng
     "unrolled") every arena's hash at once with the arena axis innermost (the counters
     (*shape, 1) against the keys' words (B,), so that XLA's CPU loops run over arenas),
-    then moved back to (B, *shape): the same bits. Elsewhere jax.random.bits itself."""
+    then moved back to (B, *shape): the same bits. Elsewhere jax.random.bits itself.
+    Computed once on CPUs either way (`numerics.materialise`, Plan.materialise): else each
+    consumer of the bits redoes the hash."""
     plan = execution.current()
     if plan.layout != "batch_minor" or plan.rng != "unrolled" \
             or not jax.config.jax_threefry_partitionable:
-        return jax.random.bits(k, shape, jnp.uint32)
+        return materialise(jax.random.bits(k, shape, jnp.uint32))
     shape = tuple(shape)
 
     @jax.custom_batching.custom_vmap

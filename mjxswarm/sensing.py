@@ -17,8 +17,8 @@ from . import camera_kernel, execution
 from .bitmask import and_, lowest_bit, pack_row, shift_right
 from .config import Config
 from .numerics import materialise
-from .camera import (arena_camera_masks, camera_masks, camera_row, focal_px,  # noqa: F401
-                     interval_stimuli)
+from .camera import (arena_camera_masks, batch_minor_masks, camera_masks,  # noqa: F401
+                     camera_row, focal_px, interval_stimuli)
 from .ir import ir_readings, lut_reading  # noqa: F401
 
 __all__ = ["all_stimuli", "stimuli", "mask_stimuli", "pack_row", "camera_masks", "camera_row",
@@ -96,8 +96,6 @@ def _batch_minor_stimuli(config: Config):
     at once with the arena axis innermost (`camera.batch_minor_masks`, then
     `mask_stimuli`, elementwise), the outputs moved back to (B, R, C): the same bits as
     the vmapped per-arena form, which it is outside vmap (execution plan "batch_minor")."""
-    from .camera import batch_minor_masks
-
     @jax.custom_batching.custom_vmap
     def per_arena(poses, events_xy, events_colour):
         masks = arena_camera_masks(config, poses, events_xy, events_colour)
