@@ -52,8 +52,11 @@ def hlo(batch: int, path: str, steps: int) -> None:
     print(f"wrote {path} ({len(text):,} characters)")
 
 
-def trace(batch: int, out: str, steps: int) -> None:
+def trace(batch: int, out: str, steps: int, robots: int = 5) -> None:
     cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    if robots != 5:   # issue 17's constant density (benchmarks/bench_scaling.py), camera 1 m
+        cfg = mx.Config(n_robots=robots, n_events=2 * robots, arena_size=1.6 * (robots / 5) ** 0.5,
+                        camera_range=1.0, horizon_s=steps * 0.064 + 1e-6)
     params, keys = _batch(batch)
     fn = mx.evaluate_fn(cfg, batch=batch)
     jax.block_until_ready(fn(params, keys))
@@ -264,6 +267,8 @@ def main() -> None:
     a_trace.add_argument("batch", type=int)
     a_trace.add_argument("dir")
     a_trace.add_argument("--steps", type=int, default=50)
+    a_trace.add_argument("--robots", type=int, default=5,
+                         help="robots per arena (not 5: constant density, camera_range 1 m)")
     a_st = sub.add_parser("stages", help="wall time of each stage of one step")
     a_st.add_argument("batch", type=int, nargs="?", default=1024)
     a_rate = sub.add_parser("rate", help="arena-steps/s and CPU time per arena-step")
@@ -283,7 +288,7 @@ def main() -> None:
     if a.what == "hlo":
         hlo(a.batch, a.path, a.steps)
     elif a.what == "trace":
-        trace(a.batch, a.dir, a.steps)
+        trace(a.batch, a.dir, a.steps, a.robots)
     elif a.what == "rate":
         rate(a.batch, a.steps, a.repeats)
     elif a.what == "roofline":
