@@ -52,11 +52,17 @@ def hlo(batch: int, path: str, steps: int) -> None:
     print(f"wrote {path} ({len(text):,} characters)")
 
 
+def _config(steps: int, robots: int = 5) -> mx.Config:
+    """The paper's config for `steps` control steps; other robot counts at issue 17's
+    constant density (as benchmarks/bench_scaling.py) with camera_range 1 m."""
+    if robots == 5:
+        return mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    return mx.Config(n_robots=robots, n_events=2 * robots, arena_size=1.6 * (robots / 5) ** 0.5,
+                     camera_range=1.0, horizon_s=steps * 0.064 + 1e-6)
+
+
 def trace(batch: int, out: str, steps: int, robots: int = 5) -> None:
-    cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
-    if robots != 5:   # issue 17's constant density (benchmarks/bench_scaling.py), camera 1 m
-        cfg = mx.Config(n_robots=robots, n_events=2 * robots, arena_size=1.6 * (robots / 5) ** 0.5,
-                        camera_range=1.0, horizon_s=steps * 0.064 + 1e-6)
+    cfg = _config(steps, robots)
     params, keys = _batch(batch)
     fn = mx.evaluate_fn(cfg, batch=batch)
     jax.block_until_ready(fn(params, keys))
@@ -209,7 +215,7 @@ def rate(batch: int, steps: int, repeats: int) -> None:
 STAGES = ("neighbours", "sense", "decide", "act", "physics", "events", "finish", "emit")
 
 
-def cpu(batch: int, steps: int, top: int = 0, out: str | None = None) -> dict:
+def cpu(batch: int, steps: int, top: int = 0, out: str | None = None, robots: int = 5) -> dict:
     """Per-stage time of the episode loop as it runs (not each stage compiled alone, which
     fuses differently): one profiled call of `evaluate_fn`, every executed XLA thunk
     (fusion, scatter, library call) attributed to the named scope of `sim.step` its
@@ -217,7 +223,7 @@ def cpu(batch: int, steps: int, top: int = 0, out: str | None = None) -> dict:
     XLA's thread pool, so the total is CPU time (both cores), not wall time."""
     import re
     import tempfile
-    cfg = mx.Config(horizon_s=steps * 0.064 + 1e-6)
+    cfg = _config(steps, robots)
     params, keys = _batch(batch)
     compiled = mx.evaluate_fn(cfg, batch=batch).lower(params, keys).compile()
     meta = {}
@@ -283,6 +289,8 @@ def main() -> None:
     a_cpu.add_argument("batch", type=int, nargs="?", default=1024)
     a_cpu.add_argument("--steps", type=int, default=20)
     a_cpu.add_argument("--top", type=int, default=10, help="also list the N longest thunks")
+    a_cpu.add_argument("--robots", type=int, default=5,
+                       help="robots per arena (not 5: constant density, camera_range 1 m)")
     a_cpu.add_argument("--dir", default=None, help="where to keep the trace (default: a temp folder)")
     a = ap.parse_args()
     if a.what == "hlo":
@@ -297,7 +305,7 @@ def main() -> None:
             with open(a.json, "w") as f:
                 json.dump({"batch": a.batch, "h100": H100, "rows": rows}, f, indent=1)
     elif a.what == "cpu":
-        cpu(a.batch, a.steps, a.top, a.dir)
+        cpu(a.batch, a.steps, a.top, a.dir, a.robots)
     else:
         stages(a.batch)
 

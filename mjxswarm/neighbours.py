@@ -487,7 +487,8 @@ def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]
         word = jnp.where(up, word >> np.uint32(width), word)
         bit = jnp.where(up, bit + width, bit)
     out = jnp.where(j[:, 0] < count[:, None], start + bit, total)
-    return out, jnp.maximum(count - keep, 0)
+    # CPUs: computed once, else every gather through these positions redoes the search
+    return materialise(out), jnp.maximum(count - keep, 0)
 
 
 def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array,
