@@ -457,10 +457,11 @@ def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]
         r, k = mask.shape
         nw = -(-k // 32)
         shift = np.uint32(1) << (np.arange(nw * 32, dtype=np.uint32) % 32)
-        bits = jnp.where(mask, shift[:k], np.uint32(0))
+        # materialised before the padding: a fusion ending in a pad runs element by element
+        bits = materialise(jnp.where(mask, shift[:k], np.uint32(0)))
         if nw * 32 > k:
             bits = jnp.pad(bits, ((0, 0), (0, nw * 32 - k)))
-        packed = jnp.sum(materialise(bits).reshape(r, nw, 32), axis=-1, dtype=jnp.uint32)
+        packed = jnp.sum(bits.reshape(r, nw, 32), axis=-1, dtype=jnp.uint32)
         words.append(packed)
         base += [offset + 32 * w for w in range(nw)]
         offset += k
