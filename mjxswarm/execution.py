@@ -14,7 +14,7 @@ platform's default plan is fixed, so a platform's results do not change.
                 reduction is a kernel of its own, and a slow one over a few elements).
     chain_limit under "chains", exact reductions over axes longer than this are XLA
                 reduce ops all the same (0: no limit, the default): the neighbour grid's
-                candidate axes (22-123 slots) make chains hundreds of ops long, and the
+                candidate axes (36-188 slots at 500 robots) make chains hundreds of ops long, and the
                 program and its compile grow with them; the same bits either way.
     materialise compute values with several consumers once, through a scatter
                 (`numerics.materialise`; CPUs: XLA's CPU compiler would otherwise redo
