@@ -13,9 +13,9 @@ platform's default plan is fixed, so a platform's results do not change.
                 "chains": as static chains of elementwise ops (numerics.py: on GPUs a
                 reduction is a kernel of its own, and a slow one over a few elements).
     chain_limit under "chains", exact reductions over axes longer than this are XLA
-                reduce ops all the same (0: no limit, the default): the neighbour grid's
-                candidate axes (36-188 slots at 500 robots) make chains hundreds of ops long, and the
-                program and its compile grow with them; the same bits either way.
+                reduce ops all the same (0: no limit, the default), rather than chains
+                (up to numerics.CHAIN_TERMS terms) or pairwise trees (more: the neighbour
+                grid's 36-188 candidate slots at 500 robots); the same bits either way.
     materialise compute values with several consumers once, through a scatter
                 (`numerics.materialise`; CPUs: XLA's CPU compiler would otherwise redo
                 their arithmetic in each consumer): the camera's per-object keys and span
