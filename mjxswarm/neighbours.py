@@ -1,11 +1,20 @@
-"""Neighbour structure for large swarms: uniform grids of cell lists with a fixed capacity.
+"""Neighbour structure for large swarms: uniform grids over cell-sorted lists, read
+through windows of fixed capacity.
 
 With `Plan.neighbours = "grid"` (chosen by `execution.plan_for` for large robot counts),
 the step finds each robot's neighbours through grids instead of looking at every robot
 and event. Every interaction reads the same numbers as the all-pairs path and adds them
 in the same order, so a step gives the same bits as the all-pairs step of the same
 Config as long as nothing overflows (tests/test_neighbours.py checks every sensor
-reading, contact push and credit on random scenes):
+reading, contact push and credit on random scenes).
+
+Each grid sorts its objects by cell once per step (`build`: one sort of cell-index keys;
+each cell's objects in increasing index, and where each cell begins). A query reads a
+window of span x span cells: for each of its `span` grid rows, the `span` consecutive
+cells are contiguous in the sorted list, so the window row is one slice of `capacity`
+slots (`window`, `read`). A capacity per window row rather than per cell pools the
+cells' slack: a row of 3 cells holding 0.9 robots on average needs 12 slots, where
+3 cells of their own would need 3 x 9.
 
 - robots: one grid per step on the poses at the start of the step, cells of at least
   `Plan.comm_reach` (0.4 m, the paper's radio range); each robot's candidates are the
@@ -14,34 +23,37 @@ reading, contact push and credit on random scenes):
   order-fixed sums add the same terms in the same order). IR (rays of 0.144 m centre to
   centre) and the contact passes of the planar physics read the robots in the 2 x 2
   cells nearest each robot; an event's candidates (contact, credit, the respawn's
-  clearance) are the robots in the 2 x 2 cells nearest it. Robots move at most 8 mm per step, far less than a cell, so a
-  pair that comes into contact during the step was already among the candidates.
+  clearance) are the robots in the 2 x 2 cells nearest it. Robots move at most 8 mm per
+  step, far less than a cell, so a pair that comes into contact during the step was
+  already among the candidates.
 - the camera (only with a finite `Config.camera_range`): one grid of events and one of
-  robots with cells of at least camera_range + 3 object radii, so that everything the
-  camera can see lies in the 2 x 2 cells around its view cone; of those objects, those
-  that pass a cheap test (within the range and the field of view's cone, a superset of
-  those that cover a pixel of the row) are kept, the first `Plan.camera_candidates` of
-  them, and the exact camera (occlusion among those) is computed on them (a view with
-  more objects in it is counted as overflow). With `camera_range = inf` the
-  camera stays the exact all-pairs one.
+  robots with cells of at least half of camera_range + 3 object radii, so that
+  everything the camera can see lies in the 3 x 3 cells around its view cone; of those
+  objects, those that pass a cheap test (within the range and the field of view's cone,
+  a superset of those that cover a pixel of the row) are kept, the first
+  `Plan.camera_candidates` of them, and the exact camera (occlusion among those) is
+  computed on them (a view with more objects in it is counted as overflow). With
+  `camera_range = inf` the camera stays the exact all-pairs one.
 
-Overflow is counted, never silently dropped: robots or events beyond a cell's capacity,
-objects in view beyond the camera's candidates, robots within the radio's reach beyond
-its candidates, events finishing in one step beyond `Plan.respawn_slots` (only the
-first that many are drawn and placed, `finishing`: the others stay in place), and a
-`Params.comm_range` larger than
-the grid's reach (then every robot counts one per step: pairs may be missed). The run's
-total is the metric `neighbour_overflow` (0 for an exact run).
+Overflow is counted, never silently dropped: objects beyond the capacity of any window
+row of a grid (`overflow`: every window row, read or not, so at times too often, never
+too rarely), objects in view beyond the camera's candidates, robots within the radio's
+reach beyond its candidates, events finishing in one step beyond `Plan.respawn_slots`
+(only the first that many are drawn and placed, `finishing`: the others stay in place),
+and a `Params.comm_range` larger than the grid's reach (then every robot counts one per
+step: pairs may be missed). The run's total is the metric `neighbour_overflow` (0 for
+an exact run).
 
-No Python loop over robots or events: the static loops are over the 9 neighbour cells,
-and the grid's shapes depend on the counts only through array sizes.
+No Python loop over robots or events: the static loops are over a window's rows, and
+the grid's shapes depend on the counts only through array sizes.
 
 For XLA's CPU backend (measured, docs/performance.md "The grid on the CPU plan"): values
-read by many candidates (cell lists' positions, cosines, ray origins) are materialised
-(`numerics.materialise`, Plan.materialise), candidates' values are read by whole cell
-rows, and no sort op, prefix sum over many slots or per-round unrolled loop is used
-(`first_bits`, `sort_rows`): a gather fused into its consumer, a reduce-window cumsum
-and a sort call per row each cost more than the arithmetic they serve.
+read by many candidates (the sorted positions, cosines, ray origins, `first_bits`'
+positions) are materialised (`numerics.materialise`, Plan.materialise), windows are read
+by whole slices, and no scatter, sort op inside a row, prefix sum over many slots or
+per-round unrolled loop is used (`first_bits`, `sort_rows`): a gather fused into its
+consumer, a reduce-window cumsum and a sort call per row each cost more than the
+arithmetic they serve.
 """
 from __future__ import annotations
 
@@ -70,33 +82,45 @@ _SLACK = 1e-4
 
 @dataclasses.dataclass(frozen=True)
 class Grid:
-    """A uniform grid over the arena: `side` x `side` cells of `cell` m holding at most
-    `capacity` objects each; objects within `reach` of each other are in neighbouring
-    cells."""
+    """A uniform grid over the arena: `side` x `side` cells of `cell` m; objects within
+    `reach` of each other are in neighbouring cells. Its queries read windows of `span`
+    x `span` cells, each window row (`span` consecutive cells of a grid row, contiguous
+    in the cell-sorted list) holding at most `capacity` objects."""
     side: int
     cell: float
     capacity: int
     half: float
     reach: float
+    span: int = 2
 
 
-def make_grid(extent: float, reach: float, capacity: int) -> Grid:
+def make_grid(extent: float, reach: float, capacity: int, span: int = 2) -> Grid:
     side = max(1, int(math.floor(extent / (reach * (1 + _SLACK)))))
     return Grid(side=side, cell=extent / side, capacity=int(capacity), half=extent / 2,
-                reach=reach)
+                reach=reach, span=span)
 
 
-def _capacity(count: int, extent: float, cell: float, cap: int) -> int:
-    """Objects per cell: the Plan's, or from the mean count per cell m (uniform
-    density): 2 m + 6 sqrt(m) + 4 (robots gather at events), at most `count`."""
+def _capacity(count: int, extent: float, area: float, cap: int, cells: int) -> int:
+    """Objects per window row of `cells` cells covering `area` m^2: `cells` x the Plan's
+    per-cell capacity, or from the mean count m in that area (uniform density):
+    2 m + 6 sqrt(m) + 4 (robots gather at events), at most `count`."""
     if cap:
-        return min(int(cap), count)
-    mean = count * (cell / extent) ** 2
+        return min(int(cap) * cells, count)
+    mean = count * area / extent**2
     return int(min(count, math.ceil(2 * mean + 6 * math.sqrt(mean) + 4)))
 
 
+def _sized(grid: Grid, count: int, extent: float, cap: int, span: int) -> Grid:
+    """grid with windows of span x span cells and their rows' capacity for `count`
+    objects."""
+    cells = min(span, grid.side)
+    return dataclasses.replace(grid, span=span, capacity=_capacity(
+        count, extent, cells * grid.cell * grid.cell, cap, cells))
+
+
 class Layout(NamedTuple):
-    robots: Grid            # IR, reception, contacts, events
+    robots: Grid            # IR, contacts, events, respawn clearance: 2 x 2 windows
+    radio: Grid             # the same cells, 3 x 3 windows (reception)
     radio_keep: int         # robots within the radio's reach kept per robot
     camera_robots: Grid | None
     camera_events: Grid | None
@@ -119,29 +143,27 @@ def layout(config: Config, plan: Plan) -> Layout:
     reach = max(plan.comm_reach, 2 * ir_reach(config), 2 * (2 * config.robot_radius + 0.02),
                 2 * config.contact_distance)
     g = make_grid(extent, reach, 1)
-    robots = dataclasses.replace(g, capacity=_capacity(config.n_robots, extent, g.cell,
-                                                        plan.cell_capacity))
+    robots = _sized(g, config.n_robots, extent, plan.cell_capacity, 2)
+    radio = _sized(g, config.n_robots, extent, plan.cell_capacity, 3)
     cam_r = cam_e = None
     keep = 0
     if math.isfinite(config.camera_range):
-        # the view's bounding box (`_view_box`) fits in 2 x 2 cells of this size
-        g = make_grid(extent, config.camera_range + 3 * max(config.event_radius,
-                                                            config.robot_radius), 1)
-        cam_e = dataclasses.replace(g, capacity=_capacity(config.n_events, extent, g.cell,
-                                                           plan.cell_capacity))
-        cam_r = dataclasses.replace(g, capacity=_capacity(config.n_robots, extent, g.cell,
-                                                           plan.cell_capacity))
-        slots = 4 * (cam_e.capacity + cam_r.capacity)
+        # the view's bounding box (`_view_corner`) fits in 3 x 3 cells of half its width
+        g = make_grid(extent, (config.camera_range + 3 * max(config.event_radius,
+                                                             config.robot_radius)) / 2, 1)
+        cam_e = _sized(g, config.n_events, extent, plan.cell_capacity, 3)
+        cam_r = _sized(g, config.n_robots, extent, plan.cell_capacity, 3)
+        slots = 3 * (cam_e.capacity + cam_r.capacity)
         keep = min(slots, plan.camera_candidates or 16)
-    radio_keep = min(9 * robots.capacity, plan.radio_candidates or 16)
+    radio_keep = min(3 * radio.capacity, plan.radio_candidates or 16)
     respawn = min(config.n_events, plan.respawn_slots or max(16, -(-config.n_events // 32)))
-    return Layout(robots, radio_keep, cam_r, cam_e, keep, respawn)
+    return Layout(robots, radio, radio_keep, cam_r, cam_e, keep, respawn)
 
 
 class Table(NamedTuple):
-    slots: jax.Array      # (side * side + 1, capacity) int32 object index, n where empty;
-    #                       the last row: an empty cell, for neighbour cells off the grid
-    overflow: jax.Array   # () int32 objects beyond a cell's capacity
+    order: jax.Array      # (N,) int32 the objects sorted by cell, each cell's in increasing index
+    start: jax.Array      # (side * side + 1,) int32 where each cell's objects begin in
+    #                       `order`; the last entry: N (an empty cell, for cells off the grid)
 
 
 def _cells(grid: Grid, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -151,9 +173,9 @@ def _cells(grid: Grid, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def build(grid: Grid, xy: jax.Array) -> Table:
-    """Cell lists of the objects at xy (N, 2): each cell's objects in increasing index
-    (one sort of the keys cell * 2^b + index, unique, so any sort is the stable sort by
-    cell), the first `capacity` of them kept, the rest counted."""
+    """The cell-sorted list of the objects at xy (N, 2): one sort of the keys
+    cell * 2^b + index (unique, so any sort is the stable sort by cell), and where each
+    cell begins (a binary search of the sorted cells: no scatter, no prefix sum)."""
     n = xy.shape[0]
     ix, iy = _cells(grid, xy)
     cell = ix + grid.side * iy
@@ -164,35 +186,81 @@ def build(grid: Grid, xy: jax.Array) -> Table:
                          "int32 sort key: allowed n_cells * 2^ceil(log2 n) < 2^31")
     keys = jax.lax.sort((cell << b) + jnp.arange(n, dtype=jnp.int32))
     order, sorted_cell = keys & ((1 << b) - 1), keys >> b
-    count = jnp.zeros((n_cells,), jnp.int32).at[cell].add(1)
-    start = jnp.cumsum(count) - count
-    rank = jnp.arange(n, dtype=jnp.int32) - start[sorted_cell]
-    slots = jnp.full((n_cells + 1, grid.capacity), n, jnp.int32).at[sorted_cell, rank].set(
-        order, mode="drop")
-    overflow = jnp.sum(jnp.maximum(count - grid.capacity, 0))
-    return Table(slots, overflow.astype(jnp.int32))
+    start = jnp.searchsorted(sorted_cell, jnp.arange(n_cells + 1, dtype=jnp.int32),
+                             side="left", method="scan_unrolled").astype(jnp.int32)
+    return Table(order, start.at[n_cells].set(n))
 
 
-def _rows(grid: Grid, jx: jax.Array, jy: jax.Array) -> jax.Array:
-    """Row of the table for cell (jx, jy): the empty last row where it is off the grid."""
-    inside = (jx >= 0) & (jx < grid.side) & (jy >= 0) & (jy < grid.side)
-    return jnp.where(inside, jx + grid.side * jy, grid.side * grid.side)
+def overflow(grid: Grid, table: Table) -> jax.Array:
+    """() int32 the objects beyond the capacity of every window row of the grid (`span`
+    consecutive cells, fewer at the grid's edge: those hold no more), whether or not a
+    query read it: counted too often (windows overlap), never too rarely."""
+    side, span = grid.side, min(grid.span, grid.side)
+    x = np.arange(side - span + 1)
+    lo = (x[None, :] + side * np.arange(side)[:, None]).reshape(-1)
+    count = table.start[lo + span] - table.start[lo]
+    return jnp.sum(jnp.maximum(count - grid.capacity, 0)).astype(jnp.int32)
 
 
-def _gather_rows(values: jax.Array, rows: jax.Array) -> jax.Array:
-    """values (cells + 1, cap) at rows (P, c): (P, c cap), one gather of whole rows."""
-    return values[rows].reshape(rows.shape[:-1] + (-1,))
+class Window(NamedTuple):
+    """The window rows read around P points: S rows of `capacity` slots each, laid end to
+    end (K = S capacity)."""
+    first: jax.Array      # (P, S) int32 where each window row begins in the sorted list
+    valid: jax.Array      # (P, K) bool: the slot holds an object of its window row
+
+
+def window(grid: Grid, table: Table, corner: tuple[jax.Array, jax.Array]) -> Window:
+    """The span x span cells from corner (ix, iy) (P,) each (cells off the grid: none):
+    for each of the `span` grid rows, the first `capacity` objects of its `span`
+    consecutive cells (contiguous in the sorted list)."""
+    ix, iy = corner
+    n_cells = grid.side * grid.side
+    lo = jnp.clip(ix, 0, grid.side - 1)
+    hi = jnp.clip(ix + grid.span - 1, 0, grid.side - 1)
+    across = (ix + grid.span - 1 >= 0) & (ix < grid.side)
+    slot = np.arange(grid.capacity, dtype=np.int32)
+    first, valid = [], []
+    for dy in range(grid.span):       # static: the window's rows
+        row = iy + dy
+        inside = across & (row >= 0) & (row < grid.side)
+        f = table.start[jnp.where(inside, lo + grid.side * row, n_cells)]
+        count = table.start[jnp.where(inside, hi + 1 + grid.side * row, n_cells)] - f
+        first.append(f)
+        valid.append(slot < count[..., None])
+    return Window(jnp.stack(first, -1), jnp.concatenate(valid, -1))
+
+
+def sorted_values(table: Table, v: jax.Array, fill: float | int, pad: int) -> jax.Array:
+    """(N + pad,) the values v (N,) in the cell-sorted order, `fill` beyond (so that a
+    window row starting at N reads `pad` fills): windows' slots read it (`read`).
+    Materialised on CPUs (else each consumer's entry redoes this gather too)."""
+    return materialise(jnp.concatenate([v[table.order], jnp.full((pad,), fill, v.dtype)]))
+
+
+def read(values: jax.Array, win: Window, fill: float | int) -> jax.Array:
+    """(P, K) the sorted values (`sorted_values`, padded by at least a row's capacity) at
+    the window's slots, `fill` where a slot is empty: one slice of `capacity` values per
+    window row (a gather of whole rows: XLA's CPU backend runs a gather of single values
+    fused into its consumer one element at a time)."""
+    cap = win.valid.shape[-1] // win.first.shape[-1]
+    rows = jax.vmap(jax.vmap(lambda f: jax.lax.dynamic_slice(values, (f,), (cap,))))(win.first)
+    return jnp.where(win.valid, rows.reshape(win.valid.shape), fill)
+
+
+def index(table: Table, win: Window, n: int) -> jax.Array:
+    """(P, K) int32 the window's objects, n where a slot is empty."""
+    cap = win.valid.shape[-1] // win.first.shape[-1]
+    return read(jnp.concatenate([table.order, jnp.full((cap,), n, jnp.int32)]), win, n)
 
 
 def candidates(grid: Grid, table: Table, points: jax.Array, n: int,
                ordered: bool = True) -> jax.Array:
-    """(P, 9 capacity) int32: the objects in the 3 x 3 cells around each of points (P, 2),
-    in increasing index when `ordered` (empty slots, index n, last). Every object within
-    `grid.reach` of a point is among them (unless its cell overflowed), each once."""
+    """(P, 3 capacity) int32: the objects in the 3 x 3 cells around each of points (P, 2)
+    (`grid.span` = 3), in increasing index when `ordered` (empty slots, index n, last).
+    Every object within `grid.reach` of a point is among them (unless a window row
+    overflowed), each once."""
     ix, iy = _cells(grid, points)
-    rows = jnp.stack([_rows(grid, ix + dx, iy + dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)],
-                     axis=-1)   # static: the 9 neighbour cells
-    out = _gather_rows(table.slots, rows)
+    out = index(table, window(grid, table, (ix - 1, iy - 1)), n)
     return jnp.sort(out, axis=-1) if ordered else out
 
 
@@ -222,44 +290,23 @@ def _view_corner(config: Config, grid: Grid, pose: jax.Array) -> tuple[jax.Array
     x0 = cx + rho * jnp.minimum(lo_c, 0.0) - rad - 1e-4
     y0 = cy + rho * jnp.minimum(lo_s, 0.0) - rad - 1e-4
     ix, iy = _cells(grid, jnp.stack([x0, y0], axis=-1))
-    return jnp.minimum(ix, max(grid.side - 2, 0)), jnp.minimum(iy, max(grid.side - 2, 0))
+    top = max(grid.side - grid.span, 0)
+    return jnp.minimum(ix, top), jnp.minimum(iy, top)
 
 
-def _block_rows(grid: Grid, corner) -> jax.Array:
-    """(R, 4) the table rows of the 2 x 2 cells from corner (ix, iy) (the empty row for
-    cells off the grid, where it has one cell per side)."""
-    ix, iy = corner
-    return jnp.stack([_rows(grid, ix + dx, iy + dy) for dy in (0, 1) for dx in (0, 1)], -1)
-
-
-def _block(grid: Grid, table: Table, corner, n: int) -> jax.Array:
-    """(R, 4 capacity) the objects in the 2 x 2 cells from corner (ix, iy) (fewer cells
-    where the grid has one cell per side)."""
-    return _gather_rows(table.slots, _block_rows(grid, corner))
-
-
-def _close_rows(grid: Grid, points: jax.Array) -> jax.Array:
-    """(P, 4) the table rows of the 2 x 2 cells nearest each point (P, 2)."""
+def _close_corner(grid: Grid, points: jax.Array):
+    """(ix, iy) (P,) the lower-left cell of the 2 x 2 cells nearest each point (P, 2)."""
     frac = (points + grid.half) / grid.cell - 0.5
     start = jnp.clip(jnp.floor(frac).astype(jnp.int32), 0, max(grid.side - 2, 0))
-    return _block_rows(grid, (start[..., 0], start[..., 1]))
+    return start[..., 0], start[..., 1]
 
 
 def close(grid: Grid, table: Table, points: jax.Array, n: int, ordered: bool = True) -> jax.Array:
-    """(P, 4 capacity) the objects in the 2 x 2 cells nearest each point: every object
-    within half a cell of it (unless its cell overflowed), each once; in increasing
+    """(P, 2 capacity) the objects in the 2 x 2 cells nearest each point: every object
+    within half a cell of it (unless a window row overflowed), each once; in increasing
     index when `ordered`."""
-    out = _gather_rows(table.slots, _close_rows(grid, points))
+    out = index(table, window(grid, table, _close_corner(grid, points)), n)
     return jnp.sort(out, axis=-1) if ordered else out
-
-
-def cell_values(table: Table, v: jax.Array, fill) -> jax.Array:
-    """(cells + 1, capacity) the values v (N,) of the objects in each cell's slots,
-    `fill` in empty ones: whole rows of it are then gathered (`_gather_rows`) rather
-    than one value per candidate (XLA's CPU backend runs a gather fused into its
-    consumer one element at a time). Materialised on CPUs (else each consumer's entry
-    redoes this gather too)."""
-    return materialise(_pad(v, fill)[table.slots])
 
 
 def _pad(a: jax.Array, fill) -> jax.Array:
@@ -268,8 +315,8 @@ def _pad(a: jax.Array, fill) -> jax.Array:
 
 
 class Block(NamedTuple):
-    """Camera candidates: the objects of the 2 x 2 cells around each robot's view, with
-    their positions read from the cell lists' rows (row gathers, not one gather per
+    """Camera candidates: the objects of the 3 x 3 cells around each robot's view, with
+    their positions read from the cell-sorted list's windows (slices, not one gather per
     entry)."""
     index: jax.Array    # (R, K) int32 object index, n where empty
     x: jax.Array        # (R, K) m, FAR where empty
@@ -278,9 +325,9 @@ class Block(NamedTuple):
 
 class Neighbours(NamedTuple):
     """One step's neighbour tables (one arena)."""
-    radio: jax.Array            # (R, 9 cap) robots within a cell of each robot, increasing index
-    robots: jax.Array           # (R, 4 cap) robots within half a cell (IR, contacts)
-    events: jax.Array           # (M, 4 cap) robots within half a cell of each event
+    radio: jax.Array            # (R, radio_keep) robots within a cell, increasing index
+    robots: jax.Array           # (R, 2 cap) robots within half a cell (IR, contacts)
+    events: jax.Array           # (M, 2 cap) robots within half a cell of each event
     table: Table                # the robot grid (for the respawn's clearance)
     cam_events: Block | None    # (R, Ke) camera candidates: events
     cam_robots: Block | None    # (R, Kr) camera candidates: robots
@@ -289,12 +336,11 @@ class Neighbours(NamedTuple):
 
 
 def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
-    """The objects xy (N, 2) of the 2 x 2 cells from corner, with their positions (the
-    cell lists' positions, then whole rows of them gathered)."""
-    rows = _block_rows(grid, corner)
-    return Block(*(_gather_rows(v, rows) for v in
-                   (table.slots, cell_values(table, xy[:, 0], FAR),
-                    cell_values(table, xy[:, 1], FAR))))
+    """The objects xy (N, 2) of the 3 x 3 cells from corner, with their positions."""
+    win = window(grid, table, corner)
+    n, cap = xy.shape[0], grid.capacity
+    return Block(index(table, win, n), read(sorted_values(table, xy[:, 0], FAR, cap), win, FAR),
+                 read(sorted_values(table, xy[:, 1], FAR, cap), win, FAR))
 
 
 def radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -304,17 +350,16 @@ def radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Arra
     ranks (`sort_rows`: no sort op, which XLA's CPU backend runs as a slow library call
     per row)."""
     n = xy.shape[0]
-    grid = lay.robots
+    grid = lay.radio
     ix, iy = _cells(grid, xy)
-    rows = jnp.stack([_rows(grid, ix + dx, iy + dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)],
-                     axis=-1)
-    index = _gather_rows(table.slots, rows)                                      # (R, 9 cap)
-    dx = xy[:, 0:1] - _gather_rows(cell_values(table, xy[:, 0], FAR), rows)
-    dy = xy[:, 1:2] - _gather_rows(cell_values(table, xy[:, 1], FAR), rows)
+    win = window(grid, table, (ix - 1, iy - 1))
+    cand = index(table, win, n)                                                  # (R, 3 cap)
+    dx = xy[:, 0:1] - read(sorted_values(table, xy[:, 0], FAR, grid.capacity), win, FAR)
+    dy = xy[:, 1:2] - read(sorted_values(table, xy[:, 1], FAR, grid.capacity), win, FAR)
     reach = (grid.reach * (1 + 1e-4)) ** 2
-    within = (dx * dx + dy * dy <= reach) & (index != jnp.arange(n)[:, None]) & (index < n)
+    within = (dx * dx + dy * dy <= reach) & (cand != jnp.arange(n)[:, None]) & (cand < n)
     slot, dropped = first_bits([within], lay.radio_keep)
-    padded = jnp.concatenate([index, jnp.full((n, 1), n, jnp.int32)], axis=-1)
+    padded = jnp.concatenate([cand, jnp.full((n, 1), n, jnp.int32)], axis=-1)
     flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * padded.shape[1] + slot).reshape(-1)
     return sort_rows(padded.reshape(-1)[flat].reshape(n, -1)), dropped
 
@@ -340,7 +385,7 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
     kept, dropped = radio(lay, table, xy)
     robots = close(lay.robots, table, xy, r, ordered=False)
     ev = close(lay.robots, table, events_xy, r, ordered=False)
-    overflow = table.overflow + jnp.sum(dropped)
+    lost = overflow(lay.robots, table) + overflow(lay.radio, table) + jnp.sum(dropped)
     cam_e = cam_r = None
     if lay.camera_events is not None:
         te = build(lay.camera_events, events_xy)
@@ -348,8 +393,8 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
         corner = _view_corner(config, lay.camera_events, pose)
         cam_e = _camera_block(lay.camera_events, te, events_xy, corner)
         cam_r = _camera_block(lay.camera_robots, tr, xy, corner)
-        overflow = overflow + te.overflow + tr.overflow
-    return Neighbours(kept, robots, ev, table, cam_e, cam_r, overflow, lay)
+        lost = lost + overflow(lay.camera_events, te) + overflow(lay.camera_robots, tr)
+    return Neighbours(kept, robots, ev, table, cam_e, cam_r, lost, lay)
 
 
 # ---------------------------------------------------------------- sense
@@ -612,11 +657,12 @@ def clear_of_robots(config: Config, lay: Layout, table: Table, positions: jax.Ar
     in the grid cells around each candidate (robots at `positions`, the table built at
     the step's start: they moved far less than a cell since; empty slots hold FAR)."""
     x, y = materialise(x, y)     # CPUs: else each (candidate, robot) entry redoes them
-    pts = jnp.stack([x, y], axis=-1)                                             # (M, K, 2)
-    rows = _close_rows(lay.robots, pts.reshape(-1, 2))
+    pts = jnp.stack([x, y], axis=-1).reshape(-1, 2)                              # (M K, 2)
+    grid = lay.robots
+    win = window(grid, table, _close_corner(grid, pts))
 
     def near_values(v):
-        return _gather_rows(cell_values(table, v, FAR), rows).reshape(x.shape + (-1,))
+        return read(sorted_values(table, v, FAR, grid.capacity), win, FAR).reshape(x.shape + (-1,))
     d2 = (x[..., None] - near_values(positions[:, 0])) ** 2 + \
         (y[..., None] - near_values(positions[:, 1])) ** 2                      # (M, K, J)
     return chain_all(d2 >= config.contact_distance**2, axis=-1)
@@ -629,6 +675,7 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
         done.astype(jnp.int32), mode="drop")
 
 
-__all__ = ["Grid", "Layout", "Neighbours", "Table", "layout", "build", "candidates", "find",
+__all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "build", "overflow",
+           "window", "read", "sorted_values", "index", "candidates", "find",
            "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

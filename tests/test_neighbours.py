@@ -69,7 +69,8 @@ def test_cell_lists_hold_every_object_within_reach_once():
 
     def lists(xy):
         table = neighbours.build(lay.robots, xy)
-        return (table.overflow, neighbours.candidates(lay.robots, table, xy, N_ROBOTS),
+        return (neighbours.overflow(lay.robots, table) + neighbours.overflow(lay.radio, table),
+                neighbours.candidates(lay.radio, table, xy, N_ROBOTS),
                 neighbours.close(lay.robots, table, xy, N_ROBOTS))
     overflow, cands, closes = jax.jit(jax.vmap(lists))(pose[..., :2])
     assert int(overflow.sum()) == 0
@@ -228,13 +229,26 @@ def test_whole_run_on_the_grid_equals_all_pairs_and_reports_no_overflow():
         np.testing.assert_array_equal(a[col].to_numpy(), g[col].to_numpy(), err_msg=col)
 
 
-def test_cell_overflow_is_counted():
+def test_window_overflow_is_counted_and_the_lowest_indices_kept():
+    # cell capacity 2: window rows of 2 cells hold 4 (IR, contacts), of 3 cells 6 (radio)
     lay = neighbours.layout(CONFIG, GRID.replace(cell_capacity=2))
-    xy = jnp.asarray(np.array([[0.01, 0.01]] * 5 + [[0.9, 0.9]] * 3 + [[-1.0, 0.5]], np.float32))
-    table = jax.jit(lambda a: neighbours.build(lay.robots, a))(xy)
-    assert int(table.overflow) == 3 + 1                 # 5 in one cell, 3 in another, cap 2
-    kept = np.asarray(table.slots)
-    assert sorted(kept[kept < len(xy)].tolist()) == [0, 1, 5, 6, 8]   # the lowest indices
+    g = lay.robots
+    assert (g.span, g.capacity, lay.radio.span, lay.radio.capacity) == (2, 4, 3, 6)
+    centre = lambda i, j: [-g.half + (i + 0.5) * g.cell, -g.half + (j + 0.5) * g.cell]
+    # 5 robots in cell (1, 1), 2 in cell (2, 1), 1 in cell (4, 4)
+    xy = np.array([centre(1, 1)] * 5 + [centre(2, 1)] * 2 + [centre(4, 4)], np.float32)
+    xy = jnp.asarray(xy + np.linspace(0, 1e-3, len(xy))[:, None].astype(np.float32))
+    with execution.active(GRID):
+        table, lost, lost3, near = jax.jit(lambda a: (lambda t: (
+            t, neighbours.overflow(g, t), neighbours.overflow(lay.radio, t),
+            neighbours.close(g, t, a, len(xy))))(neighbours.build(g, a)))(xy)
+    np.testing.assert_array_equal(np.asarray(table.order), np.arange(len(xy)))
+    # 2-cell window rows: [0, 1] holds 5 (1 beyond), [1, 2] holds 7 (3 beyond), [2, 3] 2
+    assert int(lost) == 1 + 3
+    # 3-cell window rows: [0..2] and [1..3] hold 7 (1 beyond each)
+    assert int(lost3) == 1 + 1
+    kept = np.asarray(near)[0]
+    assert kept[kept < len(xy)].tolist() == [0, 1, 2, 3]     # the first 4 of the window row
 
 
 @pytest.mark.slow
