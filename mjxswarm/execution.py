@@ -43,7 +43,8 @@ platform's default plan is fixed, so a platform's results do not change.
                 same bits unless a fixed-capacity table overflows, which is counted in
                 the metric `neighbour_overflow`. plan_for picks "grid" from
                 GRID_MIN_ROBOTS robots per arena.
-    cell_capacity  objects per grid cell (0: from the density, neighbours._capacity).
+    cell_capacity  objects per grid cell; a window row of k cells holds k times that (0: from
+                the density, neighbours._capacity).
     camera_candidates  objects in view kept per robot by the grid camera (0: 16).
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
     respawn_slots  events finishing in one step that the grid path respawns (draws and
