@@ -175,7 +175,7 @@ def _cells(grid: Grid, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
 def build(grid: Grid, xy: jax.Array) -> Table:
     """The cell-sorted list of the objects at xy (N, 2): one sort of the keys
     cell * 2^b + index (unique, so any sort is the stable sort by cell), and where each
-    cell begins (a binary search of the sorted cells: no scatter, no prefix sum)."""
+    cell begins (a prefix sum of the cells' counts; the empty last cell begins at N)."""
     n = xy.shape[0]
     ix, iy = _cells(grid, xy)
     cell = ix + grid.side * iy
@@ -185,10 +185,10 @@ def build(grid: Grid, xy: jax.Array) -> Table:
         raise ValueError(f"a grid of {n_cells} cells for {n} objects does not fit the "
                          "int32 sort key: allowed n_cells * 2^ceil(log2 n) < 2^31")
     keys = jax.lax.sort((cell << b) + jnp.arange(n, dtype=jnp.int32))
-    order, sorted_cell = keys & ((1 << b) - 1), keys >> b
-    start = jnp.searchsorted(sorted_cell, jnp.arange(n_cells + 1, dtype=jnp.int32),
-                             side="left", method="scan_unrolled").astype(jnp.int32)
-    return Table(order, start.at[n_cells].set(n))
+    order = keys & ((1 << b) - 1)
+    count = jnp.zeros((n_cells + 1,), jnp.int32).at[cell].add(1)
+    # computed once on CPUs: every window's slice reads it
+    return Table(order, materialise(jnp.cumsum(count) - count))
 
 
 def overflow(grid: Grid, table: Table) -> jax.Array:
