@@ -265,28 +265,28 @@ def candidates(grid: Grid, table: Table, points: jax.Array, n: int,
 
 
 def _view_corner(config: Config, grid: Grid, pose: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(ix, iy) (R,) the lower-left cell of the 2 x 2 cells that hold every object the
+    """(ix, iy) (R,) the lower-left cell of the 3 x 3 cells that hold every object the
     camera of pose (R, 3) can see within Config.camera_range.
 
     Such an object's centre lies in the view cone from the camera (half-angle fov / 2,
     radius camera_range + r) widened by its radius r. The cone's bounding box is at most
     camera_range + r wide along each axis (its apex and an arc of 0.84 rad); widened by r
-    on each side it is at most camera_range + 3 r, no more than one cell: it lies in the
-    2 x 2 cells from the cell of its lower-left corner."""
+    on each side it is at most camera_range + 3 r, no more than two cells: it lies in the
+    3 x 3 cells from the cell of its lower-left corner. The box's lower edges come from
+    the cosine and sine of the heading and the angle-sum rules (two transcendentals per
+    robot, not six); their rounding (a few 1e-7) is far inside the margins (1e-3 rad on
+    the half-angle, 1e-4 m on the corner)."""
     rad = max(config.event_radius, config.robot_radius)
     rho = config.camera_range + rad
     a = config.camera_fov / 2 + 1e-3
-    h = pose[:, 2]
-    cx = pose[:, 0] + config.camera_offset * jnp.cos(h)
-    cy = pose[:, 1] + config.camera_offset * jnp.sin(h)
-
-    def wrap(t):
-        return (t + jnp.pi) % (2 * jnp.pi) - jnp.pi
-
-    lo_c = jnp.where(jnp.abs(wrap(h - jnp.pi)) <= a, -1.0,
-                     jnp.minimum(jnp.cos(h - a), jnp.cos(h + a)))
-    lo_s = jnp.where(jnp.abs(wrap(h + jnp.pi / 2)) <= a, -1.0,
-                     jnp.minimum(jnp.sin(h - a), jnp.sin(h + a)))
+    ca, sa = np.float32(math.cos(a)), np.float32(math.sin(a))
+    c, s = jnp.cos(pose[:, 2]), jnp.sin(pose[:, 2])
+    cx = pose[:, 0] + config.camera_offset * c
+    cy = pose[:, 1] + config.camera_offset * s
+    # the cone holds the direction -x (heading within a of pi) where cos(h - pi) >= cos a
+    lo_c = jnp.where(-c >= ca, -1.0, jnp.minimum(c * ca + s * sa, c * ca - s * sa))
+    # and -y where cos(h + pi / 2) = -sin h >= cos a
+    lo_s = jnp.where(-s >= ca, -1.0, jnp.minimum(s * ca - c * sa, s * ca + c * sa))
     x0 = cx + rho * jnp.minimum(lo_c, 0.0) - rad - 1e-4
     y0 = cy + rho * jnp.minimum(lo_s, 0.0) - rad - 1e-4
     ix, iy = _cells(grid, jnp.stack([x0, y0], axis=-1))

@@ -377,3 +377,35 @@ def test_radio_beyond_its_candidates_counts_the_drops():
             kept = radio[i][radio[i] < N_ROBOTS]
             assert len(kept) == min(within[i].sum(), 3) and np.all(np.diff(kept) > 0)
             assert within[i][kept].all()
+
+
+def test_view_windows_hold_everything_the_camera_can_see():
+    # 20,000 random headings and positions (walls included), objects on the view cone's
+    # far arc and edges: each lies in the 3 x 3 cells from the view corner
+    lay = neighbours.layout(CONFIG, GRID)
+    g = lay.camera_events
+    rng = np.random.default_rng(21)
+    n = 20000
+    half = CONFIG.arena_size / 2
+    pose = np.stack([rng.uniform(-half, half, n), rng.uniform(-half, half, n),
+                     rng.uniform(-np.pi, np.pi, n)], -1).astype(np.float32)
+    pose[:200, 2] = np.repeat(np.float32([0, np.pi / 2, np.pi, -np.pi / 2, -np.pi]), 40)
+    rad = max(CONFIG.event_radius, CONFIG.robot_radius)
+    a = CONFIG.camera_fov / 2
+    t = rng.uniform(-1, 1, (n, 1)) * a                      # direction within the fov
+    t[:, 0][::3] = np.sign(t[:, 0][::3]) * a                # on the cone's edges
+    d = (CONFIG.camera_range + rad) * np.sqrt(rng.uniform(0, 1, (n, 1)))
+    d[::2] = CONFIG.camera_range + rad                      # on the far arc
+    h = pose[:, 2:3] + t
+    cx = pose[:, 0:1] + CONFIG.camera_offset * np.cos(pose[:, 2:3])
+    cy = pose[:, 1:2] + CONFIG.camera_offset * np.sin(pose[:, 2:3])
+    spread = rng.uniform(-1, 1, (n, 2)) * rad               # within a radius of the cone
+    ox, oy = cx + d * np.cos(h) + spread[:, :1], cy + d * np.sin(h) + spread[:, 1:]
+    with execution.active(GRID):
+        ix, iy = jax.jit(lambda p: neighbours._view_corner(CONFIG, g, p))(jnp.asarray(pose))
+    ox, oy = np.clip(ox[:, 0], -half, half), np.clip(oy[:, 0], -half, half)
+    cell_x = np.clip(np.floor((ox + g.half) / g.cell), 0, g.side - 1)
+    cell_y = np.clip(np.floor((oy + g.half) / g.cell), 0, g.side - 1)
+    ix, iy = np.asarray(ix), np.asarray(iy)
+    assert g.span == 3 and g.side > 3
+    assert ((cell_x >= ix) & (cell_x < ix + 3) & (cell_y >= iy) & (cell_y < iy + 3)).all()
