@@ -37,11 +37,6 @@ if not hasattr(old, "finishing"):   # a version before the respawn's slots: ever
     old.finishing = lambda lay, done: (jnp.arange(done.shape[0], dtype=jnp.int32),
                                        jnp.zeros((), jnp.int32))
     old.respawn_overflow = lambda lay, completed: jnp.zeros((), jnp.int32)
-if not hasattr(old, "placement"):   # a version before the reset's placement on the grid: its
-    # own robot table for the reset's clearance too (all pairs there before), no overflow count
-    import types
-    old.placement = lambda lay, xy: types.SimpleNamespace(
-        layout=lay, table=old.build(lay.robots, xy), overflow=jnp.zeros((), jnp.int32))
 @contextlib.contextmanager
 def use(mod):
     saved = sim.neighbours, events.neighbours, sys.modules["mjxswarm.neighbours"]
