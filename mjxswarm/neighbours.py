@@ -397,14 +397,6 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
     return Neighbours(kept, robots, ev, table, cam_e, cam_r, lost, lay)
 
 
-def placement(lay: Layout, xy: jax.Array) -> Neighbours:
-    """The robot grid alone, for placing events clear of the robots at xy (R, 2) at the
-    start of a run (`events.spawn`'s clearance reads `table` and `layout` only); its
-    `overflow` counts the table's window rows beyond capacity."""
-    table = build(lay.robots, xy)
-    return Neighbours(None, None, None, table, None, None, overflow(lay.robots, table), lay)
-
-
 # ---------------------------------------------------------------- sense
 
 def ir_readings(config: Config, poses: jax.Array, cand: jax.Array) -> jax.Array:
@@ -684,6 +676,6 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
 
 
 __all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "build", "overflow",
-           "window", "read", "sorted_values", "index", "candidates", "find", "placement",
+           "window", "read", "sorted_values", "index", "candidates", "find",
            "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

@@ -47,13 +47,8 @@ def reset(config: Config, params: Params, key: jax.Array) -> SimState:
     if config.start_poses == "world":   # the original's supervisor puts them back every run
         pose = jnp.asarray(WORLD_POSES)
         xy = pose[:, :2]
-    plan = execution.current()
-    # on the grid path, events are placed clear of the robots in the grid's cells around
-    # them (the same bits), not by a test against every robot
-    near = neighbours.placement(neighbours.layout(config, plan), xy) \
-        if plan.neighbours == "grid" else None
     ev_xy, ev_colour = events.spawn(config, k_events, xy, (config.n_events,),
-                                   params.spawn_side_share, near=near)
+                                   params.spawn_side_share)
     r, c = config.n_robots, config.n_colours
     return SimState(
         pose=pose,
@@ -81,7 +76,7 @@ def reset(config: Config, params: Params, key: jax.Array) -> SimState:
                               jnp.float32),
         physics=backend(config).init(config, pose),
         # counted only on the grid path (no array at all on the all-pairs one)
-        overflow=near.overflow if near is not None else None,
+        overflow=jnp.zeros((), jnp.int32) if execution.current().neighbours == "grid" else None,
     )
 
 
