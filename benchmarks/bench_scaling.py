@@ -41,8 +41,11 @@ def config_for(n: int, camera_range: float, horizon_s: float) -> mx.Config:
                      camera_range=camera_range, horizon_s=horizon_s)
 
 
-def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str) -> dict:
+def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str,
+            chain_limit: int = 0) -> dict:
     plan = mx.plan_for(config, batch).replace(neighbours=mode)
+    if mode == "grid" and chain_limit:
+        plan = plan.replace(chain_limit=chain_limit)
     params = mx.Params.stack([presets.get(setting).params] * batch)
     keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
     f = mx.evaluate_fn(config, plan, batch=batch)
@@ -85,6 +88,9 @@ def main(argv=None) -> None:
     ap.add_argument("--range", type=float, default=1.0, help="Config.camera_range (m)")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--setting", default="fig9a")
+    ap.add_argument("--chain-limit", type=int, default=0,
+                    help="Plan.chain_limit for the grid rows (GPU plans: native reductions "
+                    "over longer axes; 0: the plan's default)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     ap.add_argument("--budget", type=float, default=None,
                     help="start no new measurement after this many seconds (default: 150 "
@@ -117,7 +123,7 @@ def main(argv=None) -> None:
             print(f"budget of {budget:g} s spent: {n} robots {mode} not run", flush=True)
             continue
         show(measure(config_for(n, a.range, horizon), mode, max(1, total // n), a.repeats,
-                     a.setting))
+                     a.setting, a.chain_limit))
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
@@ -127,6 +133,7 @@ def main(argv=None) -> None:
                 host=platform.node(), cpus=os.cpu_count(), jax=jax.__version__, revision=rev,
                 date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                 setting=a.setting, total_robots_per_call=total, horizon_s=horizon,
+                chain_limit=a.chain_limit,
                 load=os.getloadavg()[0] if hasattr(os, "getloadavg") else None)
     if a.out:
         tmp = a.out + ".tmp"

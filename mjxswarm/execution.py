@@ -12,6 +12,10 @@ platform's default plan is fixed, so a platform's results do not change.
     reductions  "native": reductions over small axes as XLA reduce ops (fast on CPUs);
                 "chains": as static chains of elementwise ops (numerics.py: on GPUs a
                 reduction is a kernel of its own, and a slow one over a few elements).
+    chain_limit under "chains", exact reductions over axes longer than this are XLA
+                reduce ops all the same (0: no limit, the default): the neighbour grid's
+                candidate axes (22-123 slots) make chains hundreds of ops long, and the
+                program and its compile grow with them; the same bits either way.
     materialise compute values with several consumers once, through a scatter
                 (`numerics.materialise`; CPUs: XLA's CPU compiler would otherwise redo
                 their arithmetic in each consumer): the camera's per-object keys and span
@@ -136,6 +140,7 @@ class Plan:
     """How the traced step computes (see the module docstring); hashable, static."""
 
     reductions: str = "native"
+    chain_limit: int = 0
     materialise: bool = False
     camera: str = "xla"
     unroll: int = 1
@@ -158,7 +163,7 @@ class Plan:
             raise ValueError(f"Plan.neighbours={self.neighbours!r} is not allowed: one of "
                              f"{NEIGHBOURS}")
         for name in ("cell_capacity", "camera_candidates", "radio_candidates",
-                     "respawn_slots"):
+                     "respawn_slots", "chain_limit"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 raise ValueError(f"Plan.{name}={v!r} is out of range: an integer >= 0 "

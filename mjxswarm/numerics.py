@@ -29,10 +29,16 @@ import jax.numpy as jnp
 from . import execution
 
 
-def _native() -> bool:
+def _native(x=None, axis: int = -1) -> bool:
     """Exact reductions as XLA reduce ops (plan "native", CPUs) rather than elementwise
-    chains ("chains", GPUs)."""
-    return execution.current().reductions == "native"
+    chains ("chains", GPUs); under "chains" also for an axis of x longer than the plan's
+    `chain_limit` (static shapes: decided at trace time, never by asking the device)."""
+    plan = execution.current()
+    if plan.reductions == "native":
+        return True
+    if not plan.chain_limit or x is None or isinstance(x, (list, tuple)):
+        return False       # a list of terms (`_terms`) stays a chain
+    return jnp.shape(x)[axis] > plan.chain_limit
 
 
 def _terms(x, axis: int):
@@ -71,31 +77,31 @@ def ordered_sum(x: jax.Array, axis: int = -1) -> jax.Array:
 def int_sum(x: jax.Array, axis: int = -1) -> jax.Array:
     """Sum of integers (or booleans) along `axis` as int32 (exact in any order)."""
     x = jnp.asarray(x).astype(jnp.int32)
-    return jnp.sum(x, axis=axis, dtype=jnp.int32) if _native() else fold(jnp.add, x, axis)
+    return jnp.sum(x, axis=axis, dtype=jnp.int32) if _native(x, axis) else fold(jnp.add, x, axis)
 
 
 def chain_min(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.min(x, axis=axis) if _native() else fold(jnp.minimum, x, axis)
+    return jnp.min(x, axis=axis) if _native(x, axis) else fold(jnp.minimum, x, axis)
 
 
 def chain_max(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.max(x, axis=axis) if _native() else fold(jnp.maximum, x, axis)
+    return jnp.max(x, axis=axis) if _native(x, axis) else fold(jnp.maximum, x, axis)
 
 
 def chain_any(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.any(x, axis=axis) if _native() else fold(jnp.logical_or, x, axis)
+    return jnp.any(x, axis=axis) if _native(x, axis) else fold(jnp.logical_or, x, axis)
 
 
 def chain_or(x: jax.Array, axis: int = -1) -> jax.Array:
     """Bitwise OR of unsigned integers along `axis`."""
-    if _native():
+    if _native(x, axis):
         x = jnp.asarray(x)
         return jax.lax.reduce(x, jnp.zeros((), x.dtype), jax.lax.bitwise_or, (axis % x.ndim,))
     return fold(jnp.bitwise_or, x, axis)
 
 
 def chain_all(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.all(x, axis=axis) if _native() else fold(jnp.logical_and, x, axis)
+    return jnp.all(x, axis=axis) if _native(x, axis) else fold(jnp.logical_and, x, axis)
 
 
 def argmin_first(x: jax.Array, axis: int = -1) -> tuple[jax.Array, jax.Array]:

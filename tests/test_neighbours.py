@@ -409,3 +409,24 @@ def test_view_windows_hold_everything_the_camera_can_see():
     ix, iy = np.asarray(ix), np.asarray(iy)
     assert g.span == 3 and g.side > 3
     assert ((cell_x >= ix) & (cell_x < ix + 3) & (cell_y >= iy) & (cell_y < iy + 3)).all()
+
+
+def test_chain_limit_gives_the_same_bits_and_a_smaller_program():
+    # the GPU's reduction form on the CPU: chains, with and without native reductions
+    # over the grid's long candidate axes (Plan.chain_limit)
+    chains = GRID.replace(reductions="chains", materialise=False, rng="jax")
+    limited = chains.replace(chain_limit=16)
+    config = CONFIG.replace(horizon_s=1.92)
+    params = mx.Params.stack([mx.presets.get("fig9a").params] * 2)
+    keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(2, dtype=jnp.uint32))
+    outs, sizes = [], []
+    for plan in (chains, limited):
+        f = mx.evaluate_fn(config, plan, batch=2)
+        sizes.append(len(f.lower(params, keys).as_text()))
+        outs.append(f(params, keys))
+    for k in outs[0]:
+        np.testing.assert_array_equal(np.asarray(outs[0][k]), np.asarray(outs[1][k]), err_msg=k)
+    assert (np.asarray(outs[0]["distance_m"]) > 0).all()      # robots moved, met, turned
+    assert sizes[1] < 0.9 * sizes[0]                          # the chains' ops are gone
+    with pytest.raises(ValueError, match="chain_limit"):
+        mx.Plan(chain_limit=-1)
