@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Config
-from .numerics import int_sum, ordered_sum
+from .numerics import int_sum, pairwise_sum
 from .state import SimState
 
 METRICS = ("tasks", "tasks_per_min", "distance_m", "distance_per_task", "one_minus_d_per_n",
@@ -67,17 +67,17 @@ def specialisation_index(counts: jax.Array) -> jax.Array:
     settings with similar N. Float sums in a fixed order (batch-invariant).
     """
     n = counts.astype(jnp.float32)
-    total = jnp.maximum(ordered_sum(ordered_sum(n, axis=-1), axis=-1), 1.0)     # (...)
+    total = jnp.maximum(pairwise_sum(pairwise_sum(n, axis=-1), axis=-1), 1.0)     # (...)
     p = n / total[..., None, None]
-    p_robot = ordered_sum(p, axis=-1)                                           # (..., R)
-    p_colour = ordered_sum(p, axis=-2)                                          # (..., C)
+    p_robot = pairwise_sum(p, axis=-1)                                           # (..., R)
+    p_colour = pairwise_sum(p, axis=-2)                                          # (..., C)
     expected = p_robot[..., :, None] * p_colour[..., None, :]
     safe = jnp.where(p > 0, p, 1.0)
-    mutual = ordered_sum(ordered_sum(
+    mutual = pairwise_sum(pairwise_sum(
         jnp.where(p > 0, p * jnp.log(safe / jnp.where(p > 0, expected, 1.0)), 0.0),
         axis=-1), axis=-1)
     safe_c = jnp.where(p_colour > 0, p_colour, 1.0)
-    entropy = -ordered_sum(jnp.where(p_colour > 0, p_colour * jnp.log(safe_c), 0.0), axis=-1)
+    entropy = -pairwise_sum(jnp.where(p_colour > 0, p_colour * jnp.log(safe_c), 0.0), axis=-1)
     return jnp.where(entropy > 1e-6, jnp.clip(mutual / jnp.maximum(entropy, 1e-6), 0.0, 1.0),
                      0.0)
 
@@ -104,7 +104,7 @@ def run_metrics(config: Config, state: SimState) -> dict:
     """
     n = state.completed
     minutes = state.t * config.dt / 60.0
-    distance = ordered_sum(state.distance, axis=-1)   # same bits for any batch
+    distance = pairwise_sum(state.distance, axis=-1)   # same bits for any batch
     d_per_n = distance / jnp.maximum(n, 1)
     steps = jnp.sum(state.state_steps, axis=-2)                      # (..., 3)
     frac = steps / jnp.maximum(jnp.sum(steps, axis=-1, keepdims=True), 1)

@@ -69,27 +69,64 @@ def fold(op: Callable, x: jax.Array, axis: int = -1) -> jax.Array:
     return total
 
 
+# The most terms combined as a left-to-right chain by `pairwise_sum` and, under "chains",
+# by the exact reductions; longer axes (a large swarm's per-robot metrics and tables, the
+# neighbour grid's candidate slots) are combined as a fixed pairwise tree (`tree`), so
+# that the program holds ~3 log2(n) ops rather than n. A fixed rule, not an execution
+# choice: the paper's 5 robots and 15 objects stay chains, and `pairwise_sum`'s order is
+# the same for any batch, plan and platform.
+CHAIN_TERMS = 32
+
+
+def tree(op: Callable, x: jax.Array, axis: int = -1) -> jax.Array:
+    """x reduced along `axis` by the binary elementwise `op` as a fixed pairwise tree over
+    contiguous halves: with h = ceil(len / 2) the terms become op(x[k], x[h + k]) for
+    k < len - h, then x[h - 1] when len is odd, until one is left (log2(len) rounds)."""
+    x = _terms(x, axis)
+    x = jnp.stack(x) if isinstance(x, list) else x
+    while x.shape[0] > 1:
+        h = (x.shape[0] + 1) // 2
+        pairs = op(x[:x.shape[0] - h], x[h:])
+        x = pairs if x.shape[0] % 2 == 0 else jnp.concatenate([pairs, x[h - 1:h]])
+    return x[0]
+
+
+def _combine(op: Callable, x: jax.Array, axis: int) -> jax.Array:
+    """`fold` over up to CHAIN_TERMS terms, `tree` over more."""
+    n = len(x) if isinstance(x, (list, tuple)) else jnp.shape(x)[axis]
+    return tree(op, x, axis) if n > CHAIN_TERMS else fold(op, x, axis)
+
+
 def ordered_sum(x: jax.Array, axis: int = -1) -> jax.Array:
-    """Sum of x along `axis`, added strictly left to right (same bits for any batch)."""
+    """Sum of x along `axis`, added strictly left to right (same bits for any batch; and
+    the same bits when 0.0 terms are inserted anywhere, which the neighbour grid's
+    candidate slots rely on to equal the all-pairs sums)."""
     return fold(jnp.add, x, axis)
+
+
+def pairwise_sum(x: jax.Array, axis: int = -1) -> jax.Array:
+    """Sum of x along `axis` in a fixed order (same bits for any batch): left to right
+    over up to CHAIN_TERMS terms (as `ordered_sum`), a pairwise `tree` over more. For
+    sums over robots or events, whose count may be large."""
+    return _combine(jnp.add, x, axis)
 
 
 def int_sum(x: jax.Array, axis: int = -1) -> jax.Array:
     """Sum of integers (or booleans) along `axis` as int32 (exact in any order)."""
     x = jnp.asarray(x).astype(jnp.int32)
-    return jnp.sum(x, axis=axis, dtype=jnp.int32) if _native(x, axis) else fold(jnp.add, x, axis)
+    return jnp.sum(x, axis=axis, dtype=jnp.int32) if _native(x, axis) else _combine(jnp.add, x, axis)
 
 
 def chain_min(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.min(x, axis=axis) if _native(x, axis) else fold(jnp.minimum, x, axis)
+    return jnp.min(x, axis=axis) if _native(x, axis) else _combine(jnp.minimum, x, axis)
 
 
 def chain_max(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.max(x, axis=axis) if _native(x, axis) else fold(jnp.maximum, x, axis)
+    return jnp.max(x, axis=axis) if _native(x, axis) else _combine(jnp.maximum, x, axis)
 
 
 def chain_any(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.any(x, axis=axis) if _native(x, axis) else fold(jnp.logical_or, x, axis)
+    return jnp.any(x, axis=axis) if _native(x, axis) else _combine(jnp.logical_or, x, axis)
 
 
 def chain_or(x: jax.Array, axis: int = -1) -> jax.Array:
@@ -97,11 +134,11 @@ def chain_or(x: jax.Array, axis: int = -1) -> jax.Array:
     if _native(x, axis):
         x = jnp.asarray(x)
         return jax.lax.reduce(x, jnp.zeros((), x.dtype), jax.lax.bitwise_or, (axis % x.ndim,))
-    return fold(jnp.bitwise_or, x, axis)
+    return _combine(jnp.bitwise_or, x, axis)
 
 
 def chain_all(x: jax.Array, axis: int = -1) -> jax.Array:
-    return jnp.all(x, axis=axis) if _native(x, axis) else fold(jnp.logical_and, x, axis)
+    return jnp.all(x, axis=axis) if _native(x, axis) else _combine(jnp.logical_and, x, axis)
 
 
 def argmin_first(x: jax.Array, axis: int = -1) -> tuple[jax.Array, jax.Array]:

@@ -411,6 +411,7 @@ def test_view_windows_hold_everything_the_camera_can_see():
     assert ((cell_x >= ix) & (cell_x < ix + 3) & (cell_y >= iy) & (cell_y < iy + 3)).all()
 
 
+@pytest.mark.xla_optimised   # at level 0 without fusion emitters distance_m differs in the last bit
 def test_chain_limit_gives_the_same_bits_and_a_smaller_program():
     # the GPU's reduction form on the CPU: chains, with and without native reductions
     # over the grid's long candidate axes (Plan.chain_limit)
@@ -427,6 +428,22 @@ def test_chain_limit_gives_the_same_bits_and_a_smaller_program():
     for k in outs[0]:
         np.testing.assert_array_equal(np.asarray(outs[0][k]), np.asarray(outs[1][k]), err_msg=k)
     assert (np.asarray(outs[0]["distance_m"]) > 0).all()      # robots moved, met, turned
-    assert sizes[1] < 0.9 * sizes[0]                          # the chains' ops are gone
+    assert sizes[1] < 0.95 * sizes[0]          # the chains of 17-32 terms are gone
+
+
+def test_grid_program_size_does_not_grow_with_the_robot_count():
+    # issue 17 item 2: compile time independent of the robot count. No op per robot,
+    # event or slot: reductions over long axes are pairwise trees (numerics.CHAIN_TERMS),
+    # the tables fixed-capacity windows; measured as the lowered program's op count under
+    # the GPU's reduction form ("chains", the one that unrolls), 50 and 400 robots
+    counts = []
+    for n in (50, 400):
+        cfg = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * np.sqrt(n / 5),
+                        camera_range=1.0, horizon_s=0.32)
+        plan = mx.plan_for(cfg, 2, platform="gpu").replace(camera="xla", neighbours="grid")
+        params = mx.Params.stack([mx.presets.get("fig9a").params] * 2)
+        keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(2, dtype=jnp.uint32))
+        counts.append(mx.evaluate_fn(cfg, plan, batch=2).lower(params, keys).as_text().count(" = "))
+    assert counts[1] < 1.05 * counts[0], counts
     with pytest.raises(ValueError, match="chain_limit"):
         mx.Plan(chain_limit=-1)

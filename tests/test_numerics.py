@@ -77,6 +77,40 @@ def test_chains_equal_reductions():
     np.testing.assert_array_equal(np.asarray(cpu), np.take_along_axis(x, np.where(index >= 0, index, 0)[None], 0)[0])
 
 
+def _tree_reference(x):
+    """numerics.tree's documented order, in float32 numpy, over the first axis."""
+    x = list(x)
+    while len(x) > 1:
+        h = (len(x) + 1) // 2
+        x = [np.float32(x[k] + x[h + k]) for k in range(len(x) - h)] + x[len(x) - h:h]
+    return x[0]
+
+
+def test_long_axes_are_pairwise_trees_with_the_same_bits():
+    # over more than numerics.CHAIN_TERMS terms the GPU form is a pairwise tree: the exact
+    # reductions still equal XLA's, and pairwise_sum follows its documented fixed order
+    rng = np.random.default_rng(5)
+    for n in (33, 64, 77, 500):
+        x = rng.normal(size=(3, n)).astype(np.float32)
+        mask = rng.random((3, n)) < 0.02
+        ints = rng.integers(0, 2**31, (3, n)).astype(np.uint32)
+        for fn, arg in [(numerics.chain_min, x), (numerics.chain_max, x),
+                        (numerics.chain_any, mask), (numerics.chain_all, ~mask),
+                        (numerics.int_sum, ints % 1000), (numerics.chain_or, ints)]:
+            cpu, gpu = _both(lambda a: fn(a, -1), arg)
+            np.testing.assert_array_equal(np.asarray(cpu), np.asarray(gpu), err_msg=f"{fn.__name__} {n}")
+        got = np.asarray(jax.jit(lambda a: numerics.pairwise_sum(a, -1))(x))
+        want = np.array([_tree_reference(row) for row in x])
+        np.testing.assert_array_equal(got, want, err_msg=str(n))
+        # the same bits for a run whatever the batch around it
+        alone = np.asarray(jax.jit(lambda a: numerics.pairwise_sum(a, -1))(x[1:2]))
+        assert alone[0] == got[1]
+    # up to CHAIN_TERMS terms: left to right, as ordered_sum (the paper's sizes unchanged)
+    x = rng.normal(size=(4, numerics.CHAIN_TERMS)).astype(np.float32)
+    np.testing.assert_array_equal(np.asarray(numerics.pairwise_sum(x, -1)),
+                                  np.asarray(numerics.ordered_sum(x, -1)))
+
+
 def test_lists_of_slices_equal_the_array_form():
     """The helpers also take the entries as a list (what events.spawn passes, for the
     GPU's layout): same results on both code paths."""
