@@ -15,7 +15,7 @@ platform's default plan is fixed, so a platform's results do not change.
     chain_limit under "chains", exact reductions over axes longer than this are XLA
                 reduce ops all the same (0: no limit, the default), rather than chains
                 (up to numerics.CHAIN_TERMS terms) or pairwise trees (more: the neighbour
-                grid's 36-188 candidate slots at 500 robots); the same bits either way.
+                grid's 22-123 candidate slots at 500 robots); the same bits either way.
     materialise compute values with several consumers once, through a scatter
                 (`numerics.materialise`; CPUs: XLA's CPU compiler would otherwise redo
                 their arithmetic in each consumer): the camera's per-object keys and span
@@ -47,7 +47,8 @@ platform's default plan is fixed, so a platform's results do not change.
                 same bits unless a fixed-capacity table overflows, which is counted in
                 the metric `neighbour_overflow`. plan_for picks "grid" from
                 GRID_MIN_ROBOTS robots per arena.
-    cell_capacity  objects per grid cell (0: from the density, neighbours._capacity).
+    cell_capacity  objects per grid cell; a window row of k cells holds k times that (0: from
+                the density, neighbours._capacity).
     camera_candidates  objects in view kept per robot by the grid camera (0: 16).
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
     respawn_slots  events finishing in one step that the grid path respawns (draws and

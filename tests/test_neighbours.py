@@ -69,7 +69,8 @@ def test_cell_lists_hold_every_object_within_reach_once():
 
     def lists(xy):
         table = neighbours.build(lay.robots, xy)
-        return (table.overflow, neighbours.candidates(lay.robots, table, xy, N_ROBOTS),
+        return (neighbours.overflow(lay.robots, table) + neighbours.overflow(lay.radio, table),
+                neighbours.candidates(lay.radio, table, xy, N_ROBOTS),
                 neighbours.close(lay.robots, table, xy, N_ROBOTS))
     overflow, cands, closes = jax.jit(jax.vmap(lists))(pose[..., :2])
     assert int(overflow.sum()) == 0
@@ -228,13 +229,26 @@ def test_whole_run_on_the_grid_equals_all_pairs_and_reports_no_overflow():
         np.testing.assert_array_equal(a[col].to_numpy(), g[col].to_numpy(), err_msg=col)
 
 
-def test_cell_overflow_is_counted():
+def test_window_overflow_is_counted_and_the_lowest_indices_kept():
+    # cell capacity 2: window rows of 2 cells hold 4 (IR, contacts), of 3 cells 6 (radio)
     lay = neighbours.layout(CONFIG, GRID.replace(cell_capacity=2))
-    xy = jnp.asarray(np.array([[0.01, 0.01]] * 5 + [[0.9, 0.9]] * 3 + [[-1.0, 0.5]], np.float32))
-    table = jax.jit(lambda a: neighbours.build(lay.robots, a))(xy)
-    assert int(table.overflow) == 3 + 1                 # 5 in one cell, 3 in another, cap 2
-    kept = np.asarray(table.slots)
-    assert sorted(kept[kept < len(xy)].tolist()) == [0, 1, 5, 6, 8]   # the lowest indices
+    g = lay.robots
+    assert (g.span, g.capacity, lay.radio.span, lay.radio.capacity) == (2, 4, 3, 6)
+    centre = lambda i, j: [-g.half + (i + 0.5) * g.cell, -g.half + (j + 0.5) * g.cell]
+    # 5 robots in cell (1, 1), 2 in cell (2, 1), 1 in cell (4, 4)
+    xy = np.array([centre(1, 1)] * 5 + [centre(2, 1)] * 2 + [centre(4, 4)], np.float32)
+    xy = jnp.asarray(xy + np.linspace(0, 1e-3, len(xy))[:, None].astype(np.float32))
+    with execution.active(GRID):
+        table, lost, lost3, near = jax.jit(lambda a: (lambda t: (
+            t, neighbours.overflow(g, t), neighbours.overflow(lay.radio, t),
+            neighbours.close(g, t, a, len(xy))))(neighbours.build(g, a)))(xy)
+    np.testing.assert_array_equal(np.asarray(table.order), np.arange(len(xy)))
+    # 2-cell window rows: [0, 1] holds 5 (1 beyond), [1, 2] holds 7 (3 beyond), [2, 3] 2
+    assert int(lost) == 1 + 3
+    # 3-cell window rows: [0..2] and [1..3] hold 7 (1 beyond each)
+    assert int(lost3) == 1 + 1
+    kept = np.asarray(near)[0]
+    assert kept[kept < len(xy)].tolist() == [0, 1, 2, 3]     # the first 4 of the window row
 
 
 @pytest.mark.slow
@@ -363,6 +377,38 @@ def test_radio_beyond_its_candidates_counts_the_drops():
             kept = radio[i][radio[i] < N_ROBOTS]
             assert len(kept) == min(within[i].sum(), 3) and np.all(np.diff(kept) > 0)
             assert within[i][kept].all()
+
+
+def test_view_windows_hold_everything_the_camera_can_see():
+    # 20,000 random headings and positions (walls included), objects on the view cone's
+    # far arc and edges: each lies in the 3 x 3 cells from the view corner
+    lay = neighbours.layout(CONFIG, GRID)
+    g = lay.camera_events
+    rng = np.random.default_rng(21)
+    n = 20000
+    half = CONFIG.arena_size / 2
+    pose = np.stack([rng.uniform(-half, half, n), rng.uniform(-half, half, n),
+                     rng.uniform(-np.pi, np.pi, n)], -1).astype(np.float32)
+    pose[:200, 2] = np.repeat(np.float32([0, np.pi / 2, np.pi, -np.pi / 2, -np.pi]), 40)
+    rad = max(CONFIG.event_radius, CONFIG.robot_radius)
+    a = CONFIG.camera_fov / 2
+    t = rng.uniform(-1, 1, (n, 1)) * a                      # direction within the fov
+    t[:, 0][::3] = np.sign(t[:, 0][::3]) * a                # on the cone's edges
+    d = (CONFIG.camera_range + rad) * np.sqrt(rng.uniform(0, 1, (n, 1)))
+    d[::2] = CONFIG.camera_range + rad                      # on the far arc
+    h = pose[:, 2:3] + t
+    cx = pose[:, 0:1] + CONFIG.camera_offset * np.cos(pose[:, 2:3])
+    cy = pose[:, 1:2] + CONFIG.camera_offset * np.sin(pose[:, 2:3])
+    spread = rng.uniform(-1, 1, (n, 2)) * rad               # within a radius of the cone
+    ox, oy = cx + d * np.cos(h) + spread[:, :1], cy + d * np.sin(h) + spread[:, 1:]
+    with execution.active(GRID):
+        ix, iy = jax.jit(lambda p: neighbours._view_corner(CONFIG, g, p))(jnp.asarray(pose))
+    ox, oy = np.clip(ox[:, 0], -half, half), np.clip(oy[:, 0], -half, half)
+    cell_x = np.clip(np.floor((ox + g.half) / g.cell), 0, g.side - 1)
+    cell_y = np.clip(np.floor((oy + g.half) / g.cell), 0, g.side - 1)
+    ix, iy = np.asarray(ix), np.asarray(iy)
+    assert g.span == 3 and g.side > 3
+    assert ((cell_x >= ix) & (cell_x < ix + 3) & (cell_y >= iy) & (cell_y < iy + 3)).all()
 
 
 @pytest.mark.xla_optimised   # at level 0 without fusion emitters distance_m differs in the last bit
