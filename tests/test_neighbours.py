@@ -415,7 +415,9 @@ def test_view_windows_hold_everything_the_camera_can_see():
 def test_chain_limit_gives_the_same_bits_and_a_smaller_program():
     # the GPU's reduction form on the CPU: chains, with and without native reductions
     # over the grid's long candidate axes (Plan.chain_limit)
-    chains = GRID.replace(reductions="chains", materialise=False, rng="jax")
+    # 8 per cell: window rows of 16-24 slots, so the limit of 16 still splits the axes, in
+    # a smaller program than 32 per cell (this test compiles two, at XLA level 1: 22 s vs 27 s)
+    chains = GRID.replace(reductions="chains", materialise=False, rng="jax", cell_capacity=8)
     limited = chains.replace(chain_limit=16)
     config = CONFIG.replace(horizon_s=1.92)
     params = mx.Params.stack([mx.presets.get("fig9a").params] * 2)
