@@ -234,7 +234,7 @@ def sorted_values(table: Table, v: jax.Array, fill: float | int, pad: int) -> ja
     """(N + pad,) the values v (N,) in the cell-sorted order, `fill` beyond (so that a
     window row starting at N reads `pad` fills): windows' slots read it (`read`).
     Materialised on CPUs (else each consumer's entry redoes this gather too)."""
-    return materialise(jnp.concatenate([v[table.order], jnp.full((pad,), fill, v.dtype)]))
+    return materialise(_pad(v[table.order], fill, pad))
 
 
 def read(values: jax.Array, win: Window, fill: float | int) -> jax.Array:
@@ -250,7 +250,7 @@ def read(values: jax.Array, win: Window, fill: float | int) -> jax.Array:
 def index(table: Table, win: Window, n: int) -> jax.Array:
     """(P, K) int32 the window's objects, n where a slot is empty."""
     cap = win.valid.shape[-1] // win.first.shape[-1]
-    return read(jnp.concatenate([table.order, jnp.full((cap,), n, jnp.int32)]), win, n)
+    return read(_pad(table.order, n, cap), win, n)
 
 
 def candidates(grid: Grid, table: Table, points: jax.Array, n: int,
@@ -309,9 +309,10 @@ def close(grid: Grid, table: Table, points: jax.Array, n: int, ordered: bool = T
     return jnp.sort(out, axis=-1) if ordered else out
 
 
-def _pad(a: jax.Array, fill) -> jax.Array:
-    """a with one more entry, `fill`, at index len(a) (where empty slots point)."""
-    return jnp.concatenate([a, jnp.full((1,) + a.shape[1:], fill, a.dtype)], axis=0)
+def _pad(a: jax.Array, fill, count: int = 1) -> jax.Array:
+    """a with `count` more entries, `fill`, from index len(a) (where empty slots point;
+    a window row starting at len(a) reads `count` fills)."""
+    return jnp.concatenate([a, jnp.full((count,) + a.shape[1:], fill, a.dtype)], axis=0)
 
 
 class Block(NamedTuple):

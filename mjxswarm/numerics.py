@@ -1,4 +1,5 @@
-"""Order-fixed reductions over small axes, written as static chains of elementwise ops.
+"""Order-fixed reductions over small axes, written as static chains of elementwise ops
+(over more than CHAIN_TERMS terms: a fixed pairwise tree, `tree`).
 
 Two reasons, both measured:
 - Batch invariance. XLA's CPU backend vectorises a reduction differently for different
