@@ -2,7 +2,8 @@
 
 Constant density (docs/scaling.md): n robots, 2 n events (the paper's 10 per 5 robots) in
 an arena of side 1.6 m * sqrt(n / 5); the same total robot count per call
-(batch = total // n arenas). Every size runs Config.camera_range = RANGE (default 1.0 m)
+(batch = total // n arenas; each row records its batch). Every size runs
+Config.camera_range = RANGE (default 1.0 m)
 on both paths, so both compute the same model (the grid's results equal the all-pairs
 ones unless a table overflows: the `overflow` column, mean entries dropped per run);
 the first row is the paper's 5-robot config with the exact camera for reference.
@@ -100,7 +101,10 @@ def main(argv=None) -> None:
     sizes = a.sizes or ([5, 50, 500, 2000] if gpu else [5, 20, 50, 100, 200, 500])
     budget = a.budget if a.budget is not None else (150.0 if gpu else math.inf)
     began = time.perf_counter()
-    total = a.total or (5 * 8192 if gpu else 320)
+    # the issue compares at the same total robot count per call: 1000 on the CPU divides
+    # evenly by every default size (batches 200, 50, 20, 10, 5, 2); 40,960 on a GPU (the
+    # grid's batches 819, 81, 20 hold 40,950, 40,500 and 40,000 robots)
+    total = a.total or (5 * 8192 if gpu else 1000)
     horizon = a.horizon or (6.4 if gpu else 1.28)
     max_ap = a.max_all_pairs if a.max_all_pairs is not None else (50 if gpu else 100)
     rows = []
