@@ -25,7 +25,7 @@ def _side_coordinate(q, share, half):
 
 def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (),
           side_share: float | jax.Array = 0.5,
-          near: neighbours.Neighbours | neighbours.RobotGrid | None = None,
+          near: neighbours.Neighbours | None = None,
           only: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Positions (..., 2) inside the arena, clear of robots, and uniform colours (...).
 
@@ -40,9 +40,6 @@ def spawn(config: Config, key: jax.Array, robots_xy: jax.Array, shape: tuple = (
     exactly uniform on the free area; all are blocked with probability about 0.02^4 for
     the default arena (then the first is taken). Each candidate costs one 32-bit word
     (16 bits per coordinate: 24 um steps), the colour one more. robots_xy (R, 2).
-    near: the robot grid (`neighbours.Neighbours` or `neighbours.RobotGrid`: its layout
-    and table) to test the clearance over the robots of the cells around each candidate
-    only (the same bits unless a window row overflowed), None for all robots.
     only (S,) int32 (with `near`, shape (M,)): draw for these events of the M only
     (index M: none; `neighbours.finishing`), the same bits as their rows of the whole
     draw; then the positions (S, 2) and colours (S,).

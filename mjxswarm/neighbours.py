@@ -336,20 +336,6 @@ class Neighbours(NamedTuple):
     layout: Layout              # static
 
 
-class RobotGrid(NamedTuple):
-    """The robot grid alone (what the respawn's clearance test reads; `Neighbours` has
-    the same two fields)."""
-    layout: Layout
-    table: Table
-
-
-def robot_grid(config: Config, plan: Plan, xy: jax.Array) -> RobotGrid:
-    """The robot grid of `config` under `plan` over the robots at xy (R, 2): for the
-    reset's event placement, before any step has built its tables."""
-    lay = layout(config, plan)
-    return RobotGrid(lay, build(lay.robots, xy))
-
-
 def _camera_block(grid: Grid, table: Table, xy: jax.Array, corner) -> Block:
     """The objects xy (N, 2) of the 3 x 3 cells from corner, with their positions."""
     win = window(grid, table, corner)
@@ -690,7 +676,7 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
         done.astype(jnp.int32), mode="drop")
 
 
-__all__ = ["Grid", "Layout", "Neighbours", "RobotGrid", "robot_grid", "Table", "Window", "layout", "build", "overflow",
+__all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "build", "overflow",
            "window", "read", "sorted_values", "index", "candidates", "find",
            "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

@@ -47,14 +47,8 @@ def reset(config: Config, params: Params, key: jax.Array) -> SimState:
     if config.start_poses == "world":   # the original's supervisor puts them back every run
         pose = jnp.asarray(WORLD_POSES)
         xy = pose[:, :2]
-    # on the grid path the clearance test reads the robots of the grid cells around each
-    # candidate (O(R + M) per arena, not the R x M pairs); the same bits unless a window
-    # row overflows, which is counted in the run's overflow from the start
-    grid = None
-    if execution.current().neighbours == "grid":
-        grid = neighbours.robot_grid(config, execution.current(), xy)
     ev_xy, ev_colour = events.spawn(config, k_events, xy, (config.n_events,),
-                                   params.spawn_side_share, near=grid)
+                                   params.spawn_side_share)
     r, c = config.n_robots, config.n_colours
     return SimState(
         pose=pose,
@@ -82,7 +76,7 @@ def reset(config: Config, params: Params, key: jax.Array) -> SimState:
                               jnp.float32),
         physics=backend(config).init(config, pose),
         # counted only on the grid path (no array at all on the all-pairs one)
-        overflow=None if grid is None else neighbours.overflow(grid.layout.robots, grid.table),
+        overflow=jnp.zeros((), jnp.int32) if execution.current().neighbours == "grid" else None,
     )
 
 

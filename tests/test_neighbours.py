@@ -8,7 +8,6 @@ import math
 import warnings
 
 import jax
-import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -450,44 +449,3 @@ def test_grid_program_size_does_not_grow_with_the_robot_count():
     assert counts[1] < 1.05 * counts[0], counts
     with pytest.raises(ValueError, match="chain_limit"):
         mx.Plan(chain_limit=-1)
-
-
-def _largest_array(fn, *args) -> int:
-    """Elements of the largest value in fn's jaxpr (nested jaxprs included)."""
-    def walk(jaxpr):
-        for eqn in jaxpr.eqns:
-            for v in eqn.outvars:
-                yield int(np.prod(v.aval.shape)) if hasattr(v.aval, "shape") else 0
-            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
-                yield from walk(sub)
-    return max(walk(jax.make_jaxpr(fn)(*args).jaxpr))
-
-
-def test_reset_places_events_through_the_grid_with_the_same_bits():
-    def config(n):
-        return mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5),
-                         camera_range=1.0)
-    key = mx.run_key(0, 0, 5)
-    params = mx.Params()
-    c50 = config(50)
-    grid = mx.plan_for(c50, 1, platform="cpu")
-    assert grid.neighbours == "grid"
-    keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(4, dtype=jnp.uint32))
-    with execution.active(grid):
-        on_grid = jax.jit(jax.vmap(lambda k: mx.reset(c50, params, k)))(keys)
-    with execution.active(grid.replace(neighbours="all_pairs")):
-        pairs = jax.jit(jax.vmap(lambda k: mx.reset(c50, params, k)))(keys)
-    np.testing.assert_array_equal(on_grid.events_xy, pairs.events_xy)
-    np.testing.assert_array_equal(on_grid.events_colour, pairs.events_colour)
-    assert (np.asarray(on_grid.overflow) == 0).all()
-    # a window row over its capacity at the reset counts from the start
-    crowded = c50.replace(arena_size=2.4)      # about 2 robots per cell, 1 allowed
-    with execution.active(grid.replace(cell_capacity=1)):
-        assert int(jax.jit(lambda k: mx.reset(crowded, params, k))(key).overflow) > 0
-    # the clearance test reads window rows, not every (event, candidate, robot) triple:
-    # the reset's largest array grows with the count, not with its square
-    sizes = []
-    for n in (100, 400):
-        with execution.active(mx.plan_for(config(n), 1, platform="cpu")):
-            sizes.append(_largest_array(lambda k: mx.reset(config(n), params, k), key))
-    assert sizes[1] < 6 * sizes[0], sizes
