@@ -449,3 +449,28 @@ def test_grid_program_size_does_not_grow_with_the_robot_count():
     assert counts[1] < 1.05 * counts[0], counts
     with pytest.raises(ValueError, match="chain_limit"):
         mx.Plan(chain_limit=-1)
+
+
+def test_headroom_recount_matches_the_grid_overflow():
+    """benchmarks/grid_headroom.py's numpy recount of window-row occupancy agrees with the
+    grid's own overflow count (`neighbours.overflow`) for crowded scenes, so its headroom
+    table measures what the tables hold."""
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "grid_headroom.py"
+    spec = importlib.util.spec_from_file_location("grid_headroom", path)
+    headroom = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(headroom)
+    lay = neighbours.layout(CONFIG, GRID.replace(cell_capacity=2))
+    pose, ev, _ = _scenes(11, 6, crowd=0.7)
+    counted = 0
+    for p, e in zip(np.asarray(pose), np.asarray(ev)):
+        for grid, xy in ((lay.robots, p[:, :2]), (lay.radio, p[:, :2]),
+                         (lay.camera_events, e), (lay.camera_robots, p[:, :2])):
+            occ = headroom.row_occupancy(grid, xy)
+            want = int(neighbours.overflow(grid, neighbours.build(grid, jnp.asarray(xy))))
+            assert int(np.maximum(occ - grid.capacity, 0).sum()) == want
+            assert occ.sum() >= len(xy)           # every object in some window row
+            counted += want
+    assert counted > 0                            # the crowds do overflow at 2 per cell
