@@ -4,7 +4,8 @@ grid row, the unit a capacity covers) at every step of whole runs, against the c
 the layout gives them; and the robots within the radio's reach against the kept ones.
 
     python benchmarks/grid_headroom.py [--robots 500] [--runs 4] [--horizon 6.4]
-                                       [--presets fig9a fig3a] [--out FILE.json]
+                                       [--presets fig9a fig3a] [--camera-candidates K]
+                                       [--out FILE.json]
 
 Constant density (as bench_scaling.py: arena 1.6 m * sqrt(n / 5), 2 n events,
 camera_range 1 m), the default plan (the grid from 50 robots). Full trajectories by
@@ -74,15 +75,19 @@ def main(argv=None) -> None:
     ap.add_argument("--runs", type=int, default=4, help="runs per preset")
     ap.add_argument("--horizon", type=float, default=6.4, help="episode length (s)")
     ap.add_argument("--presets", nargs="+", default=["fig9a", "fig3a"])
+    ap.add_argument("--camera-candidates", type=int, default=0,
+                    help="Plan.camera_candidates (0: the plan's default, 16)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     a = ap.parse_args(argv)
-    if a.robots < 5 or a.runs < 1 or a.horizon <= 0:
+    if a.robots < 5 or a.runs < 1 or a.horizon <= 0 or a.camera_candidates < 0:
         ap.error(f"--robots must be >= 5 (got {a.robots}), --runs >= 1 (got {a.runs}), "
-                 f"--horizon > 0 (got {a.horizon})")
+                 f"--horizon > 0 (got {a.horizon}), --camera-candidates >= 0 "
+                 f"(got {a.camera_candidates})")
     n = a.robots
     config = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5),
                        camera_range=1.0, horizon_s=a.horizon)
-    plan = mx.plan_for(config, 1).replace(neighbours="grid")
+    plan = mx.plan_for(config, 1).replace(neighbours="grid",
+                                          camera_candidates=a.camera_candidates)
     lay = neighbours.layout(config, plan)
     grids = {"robots (IR, contacts, events; 2 x 2)": (lay.robots, "robots"),
              "radio (3 x 3)": (lay.radio, "robots"),
@@ -147,7 +152,7 @@ def main(argv=None) -> None:
         print(f"| {r['table']} | {r['capacity']} | {r['largest']} | {r['p999_of_step_largest']:.1f} | "
               f"{r['mean_row']:.2f} | {r['headroom']:.2f} |")
     if a.out:
-        meta = dict(robots=n, runs=a.runs, presets=a.presets, horizon_s=a.horizon, steps=steps,
+        meta = dict(robots=n, runs=a.runs, camera_candidates=lay.camera_keep, presets=a.presets, horizon_s=a.horizon, steps=steps,
                     overflow=overflow, overflow_by_source=by_source, date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
         with open(a.out + ".tmp", "w") as fh:
             json.dump(dict(meta=meta, rows=rows), fh, indent=1)
