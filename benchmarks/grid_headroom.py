@@ -10,8 +10,8 @@ the layout gives them; and the robots within the radio's reach against the kept 
 Constant density (as bench_scaling.py: arena 1.6 m * sqrt(n / 5), 2 n events,
 camera_range 1 m), the default plan (the grid from 50 robots). Full trajectories by
 `mjxswarm.rollout` (the poses at each step's start: the initial poses, then each step's
-result; the events before each step's respawns); occupancies counted on the host with
-numpy. Prints, per grid: capacity, the largest occupancy seen, the 99.9th percentile of
+result; the events before each step's respawns); occupancies by the grid's own tables
+(`neighbours.build`, `neighbours.row_counts`), step by step. Prints, per grid: capacity, the largest occupancy seen, the 99.9th percentile of
 each step's largest, the mean occupancy of a window row, and the headroom (capacity /
 largest seen). A capacity is what a run needs to stay exact (no overflow); these numbers
 say how much of it real runs use, not that less would never overflow.
@@ -19,6 +19,7 @@ say how much of it real runs use, not that less would never overflow.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -58,15 +59,15 @@ def sources(config: mx.Config, plan: mx.Plan, lay: neighbours.Layout):
     return jax.jit(run)
 
 
-def row_occupancy(grid: neighbours.Grid, xy: np.ndarray) -> np.ndarray:
-    """(side, side - span + 1) objects in each window row of the grid for xy (N, 2),
-    binned as neighbours._cells does."""
-    i = np.clip(np.floor((xy + grid.half) / grid.cell).astype(np.int64), 0, grid.side - 1)
-    count = np.zeros((grid.side, grid.side), np.int64)          # [row iy, column ix]
-    np.add.at(count, (i[:, 1], i[:, 0]), 1)
-    span = min(grid.span, grid.side)
-    csum = np.concatenate([np.zeros((grid.side, 1), np.int64), np.cumsum(count, 1)], 1)
-    return csum[:, span:] - csum[:, :-span]
+def row_occupancy(grid: neighbours.Grid, xy) -> np.ndarray:
+    """(side * (side - span + 1),) the objects at xy (N, 2) in each window row of the grid,
+    as the step's tables count them (`neighbours.build`, `neighbours.row_counts`)."""
+    return np.asarray(_row_counts(grid, jnp.asarray(xy)))
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _row_counts(grid, xy):
+    return neighbours.row_counts(grid, neighbours.build(grid, xy))
 
 
 def main(argv=None) -> None:

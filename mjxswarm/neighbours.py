@@ -191,15 +191,21 @@ def build(grid: Grid, xy: jax.Array) -> Table:
     return Table(order, materialise(jnp.cumsum(count) - count))
 
 
-def overflow(grid: Grid, table: Table) -> jax.Array:
-    """() int32 the objects beyond the capacity of every window row of the grid (`span`
-    consecutive cells, fewer at the grid's edge: those hold no more), whether or not a
-    query read it: counted too often (windows overlap), never too rarely."""
+def row_counts(grid: Grid, table: Table) -> jax.Array:
+    """(side * (side - span + 1),) int32 the objects in every window row of the grid
+    (`span` consecutive cells of a grid row; the rows at the grid's edge, with fewer
+    cells, hold no more), grid row by grid row."""
     side, span = grid.side, min(grid.span, grid.side)
     x = np.arange(side - span + 1)
     lo = (x[None, :] + side * np.arange(side)[:, None]).reshape(-1)
-    count = table.start[lo + span] - table.start[lo]
-    return jnp.sum(jnp.maximum(count - grid.capacity, 0)).astype(jnp.int32)
+    return table.start[lo + span] - table.start[lo]
+
+
+def overflow(grid: Grid, table: Table) -> jax.Array:
+    """() int32 the objects beyond the capacity of every window row of the grid
+    (`row_counts`), whether or not a query read it: counted too often (windows overlap),
+    never too rarely."""
+    return jnp.sum(jnp.maximum(row_counts(grid, table) - grid.capacity, 0)).astype(jnp.int32)
 
 
 class Window(NamedTuple):
@@ -677,6 +683,6 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
 
 
 __all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "build", "overflow",
-           "window", "read", "sorted_values", "index", "candidates", "find",
+           "row_counts", "window", "read", "sorted_values", "index", "candidates", "find",
            "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

@@ -452,7 +452,7 @@ def test_grid_program_size_does_not_grow_with_the_robot_count():
 
 
 def test_headroom_recount_matches_the_grid_overflow():
-    """benchmarks/grid_headroom.py's numpy recount of window-row occupancy agrees with the
+    """benchmarks/grid_headroom.py's count of window-row occupancy agrees with the
     grid's own overflow count (`neighbours.overflow`) for crowded scenes, so its headroom
     table measures what the tables hold."""
     import importlib.util
