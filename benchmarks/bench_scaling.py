@@ -29,12 +29,33 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+
+def _host_devices(argv) -> int:
+    """--host-devices N, read before jax starts: the CPU client takes its device count
+    from XLA_FLAGS when it starts."""
+    for i, arg in enumerate(argv):
+        if arg.startswith("--host-devices"):
+            value = arg.split("=", 1)[1] if "=" in arg else (argv[i + 1] if i + 1 < len(argv) else "")
+            try:
+                n = int(value)
+            except ValueError:
+                n = 0
+            if n < 1:
+                sys.exit(f"--host-devices {value!r}: expected an integer >= 1")
+            return n
+    return 1
+
+
+if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 1:
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_"
+                               f"device_count={_host_devices(sys.argv[1:])}").strip()
+
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mjxswarm as mx  # noqa: E402
-from mjxswarm import neighbours, presets  # noqa: E402
+from mjxswarm import neighbours, presets, sim  # noqa: E402
 
 
 def config_for(n: int, camera_range: float, horizon_s: float) -> mx.Config:
@@ -43,13 +64,16 @@ def config_for(n: int, camera_range: float, horizon_s: float) -> mx.Config:
 
 
 def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str,
-            chain_limit: int = 0) -> dict:
-    plan = mx.plan_for(config, batch).replace(neighbours=mode)
+            chain_limit: int = 0, devices: int = 1) -> dict:
+    plan = mx.plan_for(config, batch, devices).replace(neighbours=mode)
     if mode == "grid" and chain_limit:
         plan = plan.replace(chain_limit=chain_limit)
     params = mx.Params.stack([presets.get(setting).params] * batch)
     keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
-    f = mx.evaluate_fn(config, plan, batch=batch)
+    # the batch split over `devices` as `evaluate` splits it (padded to a multiple of the
+    # device count; the padding's runs are not counted below)
+    params, keys = sim._place(params, keys, devices)
+    f = mx.evaluate_fn(config, plan, batch=keys.shape[0], devices=devices)
     t0, c0 = time.perf_counter(), time.process_time()
     compiled = f.lower(params, keys).compile()
     compile_s = time.perf_counter() - t0
@@ -64,12 +88,12 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
         best = min(best, time.perf_counter() - t0)
     steps = config.n_steps
     row = dict(robots=config.n_robots, events=config.n_events, arena_m=round(config.arena_size, 3),
-               camera_range=config.camera_range, mode=mode, batch=batch, steps=steps,
+               camera_range=config.camera_range, mode=mode, batch=batch, devices=devices, steps=steps,
                compile_s=round(compile_s, 2), compile_cpu_s=round(compile_cpu_s, 2),
                run_s=round(best, 4),
                robot_steps_per_s=batch * config.n_robots * steps / best,
-               tasks_per_robot=float(np.mean(out["tasks"])) / config.n_robots,
-               overflow=float(np.mean(out["neighbour_overflow"])) if "neighbour_overflow" in out
+               tasks_per_robot=float(np.mean(np.asarray(out["tasks"])[:batch])) / config.n_robots,
+               overflow=float(np.mean(np.asarray(out["neighbour_overflow"])[:batch])) if "neighbour_overflow" in out
                else 0.0)
     if mode == "grid":
         lay = neighbours.layout(config, plan)
@@ -92,12 +116,21 @@ def main(argv=None) -> None:
     ap.add_argument("--chain-limit", type=int, default=0,
                     help="Plan.chain_limit for the grid rows (GPU plans: native reductions "
                     "over longer axes; 0: the plan's default)")
+    ap.add_argument("--host-devices", type=int, default=1,
+                    help="CPU: split each batch over this many XLA host devices "
+                    "(XLA_FLAGS=--xla_force_host_platform_device_count, set before jax starts; "
+                    "docs/performance.md: one device runs the large-swarm step on about one core)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     ap.add_argument("--budget", type=float, default=None,
                     help="start no new measurement after this many seconds (default: 150 "
                     "with --gpu, none on the CPU); the rows so far are written")
     a = ap.parse_args(argv)
     gpu = a.gpu
+    if a.host_devices > 1 and (gpu or jax.default_backend() != "cpu"
+                               or jax.local_device_count() != a.host_devices):
+        ap.error(f"--host-devices {a.host_devices}: only for the CPU backend, from the command "
+                 f"line (this process has {jax.local_device_count()} "
+                 f"{jax.default_backend()} device(s))")
     sizes = a.sizes or ([5, 50, 500, 2000] if gpu else [5, 20, 50, 100, 200, 500])
     budget = a.budget if a.budget is not None else (150.0 if gpu else math.inf)
     began = time.perf_counter()
@@ -115,7 +148,7 @@ def main(argv=None) -> None:
 
     # the paper's config, exact camera, all pairs: the reference per-robot speed
     show(dict(measure(config_for(5, math.inf, horizon), "all_pairs", total // 5, a.repeats,
-                      a.setting), note="exact camera"))
+                      a.setting, devices=a.host_devices), note="exact camera"))
     jobs = [(n, mode) for n in sizes for mode in ("all_pairs", "grid")
             if not (mode == "all_pairs" and n > max_ap)]
     if gpu:   # what the issue's targets need first, in case the budget runs out
@@ -127,7 +160,7 @@ def main(argv=None) -> None:
             print(f"budget of {budget:g} s spent: {n} robots {mode} not run", flush=True)
             continue
         show(measure(config_for(n, a.range, horizon), mode, max(1, total // n), a.repeats,
-                     a.setting, a.chain_limit))
+                     a.setting, a.chain_limit, a.host_devices))
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
@@ -137,7 +170,7 @@ def main(argv=None) -> None:
                 host=platform.node(), cpus=os.cpu_count(), jax=jax.__version__, revision=rev,
                 date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                 setting=a.setting, total_robots_per_call=total, horizon_s=horizon,
-                chain_limit=a.chain_limit,
+                chain_limit=a.chain_limit, host_devices=a.host_devices,
                 load=os.getloadavg()[0] if hasattr(os, "getloadavg") else None)
     if a.out:
         tmp = a.out + ".tmp"
