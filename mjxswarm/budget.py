@@ -15,9 +15,12 @@ def per_arena_bytes(config: Config) -> int:
     return est * (50 if config.backend == "mjx" else 1)
 
 
-def memory_budget(platform: str, override_gib: float | None = None) -> int:
+def memory_budget(platform: str, override_gib: float | None = None, devices: int = 1) -> int:
     """Bytes per device a chunk may use: the override; on an accelerator, half its
-    memory (bytes_limit); on CPU 4 GiB (holds on a 24 GiB machine beside other work)."""
+    memory (bytes_limit); on CPU 4 GiB for the host (holds on a 24 GiB machine beside other
+    work), shared by its `devices` (CPU devices forced with
+    XLA_FLAGS=--xla_force_host_platform_device_count all live in the host's one memory):
+    4 GiB / devices each."""
     if override_gib is not None:
         return int(override_gib * 2**30)
     if platform != "cpu":
@@ -27,4 +30,4 @@ def memory_budget(platform: str, override_gib: float | None = None) -> int:
             return int(limit * 0.5)
         except Exception:
             return 8 * 2**30
-    return 4 * 2**30
+    return 4 * 2**30 // max(1, int(devices))

@@ -734,7 +734,7 @@ def _calls_fit(config: Config, n_dev: int) -> int:
     `budget.memory_budget`), a multiple of n_dev; ValueError when not even one arena per
     device fits. Results do not depend on how runs are split into calls."""
     per_arena = per_arena_bytes(config)
-    budget = memory_budget(jax.local_devices()[0].platform)
+    budget = memory_budget(jax.local_devices()[0].platform, devices=n_dev)
     if per_arena > budget:
         raise ValueError(
             f"one arena of Config(n_robots={config.n_robots}, n_events={config.n_events}, "

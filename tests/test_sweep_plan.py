@@ -28,3 +28,18 @@ def test_auto_chunk_size():
     small = sweep.auto_chunk_size(40_000, 1, "gpu", arena, 100 * arena)
     assert small <= 100                     # the memory budget wins
     assert sweep.auto_chunk_size(3, 4, "cpu", arena, 2**30) == 4
+
+
+def test_forced_cpu_devices_share_the_hosts_memory_budget():
+    # CPU devices forced with XLA_FLAGS=--xla_force_host_platform_device_count live in the
+    # host's one memory: the default CPU budget (4 GiB) is for all of them together, so a
+    # chunk of a large config holds no more arenas on 4 forced devices than on one
+    big = sweep.load(SWEEPS / "paper.toml").config.replace(n_robots=50, n_events=100,
+                                                            arena_size=5.0)
+    arena = sweep.per_arena_bytes(big)
+    assert sweep.memory_budget("cpu", None, 4) * 4 <= 4 * 2**30
+    one = sweep.auto_chunk_size(100_000, 1, "cpu", arena, sweep.memory_budget("cpu"))
+    four = sweep.auto_chunk_size(100_000, 4, "cpu", arena, sweep.memory_budget("cpu", None, 4))
+    assert four * arena <= 4 * 2**30 and four <= one + 3    # one + 3: rounding to 4 devices
+    # an explicit budget stays per device, as --memory-gib says
+    assert sweep.memory_budget("cpu", 2.0, 4) == 2 * 2**30

@@ -83,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
                         "the last one padded")
     p.add_argument("--memory-gib", type=_float_flag("--memory-gib"), metavar="GIB",
                    help="memory budget per device for the automatic chunk size (default: half "
-                        "an accelerator's memory, 4 GiB on CPU)")
+                        "an accelerator's memory, 4 GiB on CPU shared by its forced devices)")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished chunks of an interrupted run of the same sweep in "
                         "DIR/<name>/ and run only the rest; refused if the sweep changed")

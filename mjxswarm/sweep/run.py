@@ -224,7 +224,7 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
     plan_path = chunks_dir / "plan.json"
     fingerprint = sweep.fingerprint()
     arena_bytes = per_arena_bytes(sweep.config)
-    budget = memory_budget(platform, memory_gib)
+    budget = memory_budget(platform, memory_gib, n_dev)
 
     # the plan: chunk size, fixed for the life of the sweep (resume reuses it)
     previous = None
