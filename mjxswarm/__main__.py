@@ -10,7 +10,7 @@ import time
 
 import jax
 
-from . import presets
+from . import host, presets
 from .config import Config
 from .metrics import PAPER_METRICS
 from ._progress import bar
@@ -30,6 +30,7 @@ def main(argv=None) -> int:
     parser.add_argument("--camera", choices=("occlusion", "interval"), default="occlusion",
                         help="camera model (default occlusion)")
     args = parser.parse_args(argv)
+    host.use_cores_for(parser)
     if args.runs < 1:
         parser.error(f"--runs {args.runs}: allowed an integer >= 1")
     try:
@@ -45,8 +46,9 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     total = len(names) * args.runs
     platform = jax.devices()[0].platform
-    size = auto_chunk_size(total, jax.local_device_count(), platform, per_arena_bytes(config),
-                           memory_budget(platform))
+    n_dev = jax.local_device_count()
+    size = auto_chunk_size(total, n_dev, platform, per_arena_bytes(config),
+                           memory_budget(platform, None, n_dev))
     print(f"compiling the simulator for calls of {size} runs ...", flush=True)
     compile_evaluate(config, size)
     compile_s = time.perf_counter() - t0

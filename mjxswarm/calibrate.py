@@ -303,7 +303,7 @@ def format_markdown(result: Mapping, spec: Mapping, seed: int, runs: int) -> str
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from . import compile_cache, io
+    from . import compile_cache, host, io
     from .files import sweeps_dir
     p = argparse.ArgumentParser(prog="python -m mjxswarm.calibrate", description=__doc__.split("\n\n")[0])
     p.add_argument("file", nargs="?", help="calibration file (default sweeps/pso_calibrate.toml)")
@@ -313,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--overwrite", action="store_true", help="replace an existing calibration.json")
     compile_cache.add_flag(p)
     a = p.parse_args(argv)
+    host.use_cores_for(p)
     compile_cache.from_args(a)
     try:
         path = Path(a.file) if a.file else sweeps_dir() / "pso_calibrate.toml"

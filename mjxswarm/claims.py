@@ -43,6 +43,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from . import host
 from .config import CALIBRATED_PARAMS, PARAM_NAMES
 
 __all__ = ["Claim", "CLAIMS", "KINDS", "ALPHA", "EQUIVALENCE_MARGIN", "STRONG_EFFECT",
@@ -641,6 +642,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--boot", type=int, default=200, help="bootstrap resamples for robustness (default 200)")
     p.add_argument("--quiet", action="store_true")
     a = p.parse_args(argv)
+    host.use_cores_for(p)
     if a.boot < 10:
         p.error(f"--boot {a.boot}: allowed an integer >= 10")
     try:

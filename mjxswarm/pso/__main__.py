@@ -26,7 +26,7 @@ def resolve_file(name: str) -> Path:
 
 
 def main(argv=None) -> int:
-    from .. import compile_cache
+    from .. import compile_cache, host
     parser = argparse.ArgumentParser(
         prog="python -m mjxswarm.pso",
         description="Noise-resistant particle swarm tuning of the allocation strategy's "
@@ -58,6 +58,7 @@ def main(argv=None) -> int:
     from .. import io as mio
     mio.one_line_parser_error(parser)
     args = parser.parse_args(argv)
+    host.use_cores_for(parser)
     compile_cache.from_args(args)
 
     from ..plots import parse_formats

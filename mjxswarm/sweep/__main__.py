@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Sequence
 
 
-from .. import compile_cache
+from .. import compile_cache, host
 from .. import io as mio
 from ..spec import SpecError
 
@@ -103,6 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     mio.one_line_parser_error(parser)
     args = parser.parse_args(argv)
+    host.use_cores_for(parser)
     compile_cache.from_args(args)
     try:
         path = resolve_file(args.file)
