@@ -121,7 +121,7 @@ def format_markdown(table: pd.DataFrame, first: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from . import compile_cache
+    from . import compile_cache, host
     from . import sweep as msweep
     p = argparse.ArgumentParser(prog="python -m mjxswarm.fidelity", description=__doc__.split("\n\n")[0])
     p.add_argument("file", nargs="?", help="variants file (default sweeps/fidelity.toml)")
@@ -132,6 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--boot", type=int, default=200)
     compile_cache.add_flag(p)
     a = p.parse_args(argv)
+    host.use_cores_for(p)
     compile_cache.from_args(a)
     try:
         path = Path(a.file) if a.file else msweep.sweeps_dir() / "fidelity.toml"
