@@ -30,32 +30,12 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 
-def _host_devices(argv) -> int:
-    """--host-devices N, read before jax starts: the CPU client takes its device count
-    from XLA_FLAGS when it starts."""
-    for i, arg in enumerate(argv):
-        if arg.startswith("--host-devices"):
-            value = arg.split("=", 1)[1] if "=" in arg else (argv[i + 1] if i + 1 < len(argv) else "")
-            try:
-                n = int(value)
-            except ValueError:
-                n = 0
-            if n < 1:
-                sys.exit(f"--host-devices {value!r}: expected an integer >= 1")
-            return n
-    return 1
-
-
-if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 1:
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_"
-                               f"device_count={_host_devices(sys.argv[1:])}").strip()
-
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mjxswarm as mx  # noqa: E402
-from mjxswarm import neighbours, presets, sim  # noqa: E402
+from mjxswarm import host, neighbours, presets, sim  # noqa: E402
 
 
 def config_for(n: int, camera_range: float, horizon_s: float) -> mx.Config:
@@ -118,7 +98,7 @@ def main(argv=None) -> None:
                     "over longer axes; 0: the plan's default)")
     ap.add_argument("--host-devices", type=int, default=1,
                     help="CPU: split each batch over this many XLA host devices "
-                    "(XLA_FLAGS=--xla_force_host_platform_device_count, set before jax starts; "
+                    "(mjxswarm.host.show_as: XLA_FLAGS, set before jax starts; "
                     "docs/performance.md: one device runs the large-swarm step on about one core)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     ap.add_argument("--budget", type=float, default=None,
@@ -126,6 +106,9 @@ def main(argv=None) -> None:
                     "with --gpu, none on the CPU); the rows so far are written")
     a = ap.parse_args(argv)
     gpu = a.gpu
+    if a.host_devices < 1:
+        ap.error(f"--host-devices {a.host_devices}: allowed an integer >= 1")
+    host.show_as(a.host_devices)   # before the first computation: jax's CPU client reads it
     if a.host_devices > 1 and (gpu or jax.default_backend() != "cpu"
                                or jax.local_device_count() != a.host_devices):
         ap.error(f"--host-devices {a.host_devices}: only for the CPU backend, from the command "

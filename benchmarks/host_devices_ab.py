@@ -31,11 +31,11 @@ ap.add_argument("--out", default=None)
 a = ap.parse_args()
 if min(a.devices) < 1 or 1 not in a.devices:
     ap.error(f"--devices {a.devices}: each must be >= 1, and 1 must be among them (the baseline)")
-# before jax is imported: the CPU client reads the flag when it starts
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
-                           + f" --xla_force_host_platform_device_count={max(a.devices)}").strip()
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from mjxswarm import host  # noqa: E402
+
+host.show_as(max(a.devices))   # before the first computation: jax's CPU client reads it
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
@@ -44,9 +44,10 @@ import mjxswarm as mx  # noqa: E402
 from mjxswarm import presets, sim  # noqa: E402
 from bench_scaling import config_for  # noqa: E402
 
-if jax.default_backend() != "cpu":
-    sys.exit(f"host_devices_ab.py measures the CPU backend; the default backend is "
-             f"{jax.default_backend()}")
+if jax.default_backend() != "cpu" or jax.local_device_count() < max(a.devices):
+    sys.exit(f"host_devices_ab.py measures {max(a.devices)} CPU devices; this process has "
+             f"{jax.local_device_count()} {jax.default_backend()} device(s) (XLA_FLAGS may "
+             "already name a count)")
 
 
 def program(n: int, camera_range: float, batch: int, mode: str, devices: int):

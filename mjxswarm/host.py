@@ -44,16 +44,12 @@ def requested() -> int:
     return n
 
 
-def use_cores() -> int | None:
-    """Before jax's CPU client starts, add FLAG=`requested()` to XLA_FLAGS. Returns the
-    count set, or None where nothing changed: XLA_FLAGS already names a count (the user's
-    choice), a count of 1, or jax's backends already started (setting it then would only
-    reach child processes)."""
+def show_as(n: int) -> int | None:
+    """Before jax's CPU client starts, add FLAG=n to XLA_FLAGS. Returns n, or None where
+    nothing changed: XLA_FLAGS already names a count (the user's choice), n is 1, or jax's
+    backends already started (setting it then would only reach child processes)."""
     flags = os.environ.get("XLA_FLAGS", "")
-    if FLAG in flags:
-        return None
-    n = requested()
-    if n == 1:
+    if FLAG in flags or n == 1:
         return None
     try:
         from jax._src import xla_bridge
@@ -64,6 +60,14 @@ def use_cores() -> int | None:
         return None
     os.environ["XLA_FLAGS"] = f"{flags} {FLAG}={n}".strip()
     return n
+
+
+def use_cores() -> int | None:
+    """`show_as(requested())`: the CPU as one device per core, or as many as
+    $MJXSWARM_HOST_DEVICES asks (not read where XLA_FLAGS already names a count)."""
+    if FLAG in os.environ.get("XLA_FLAGS", ""):
+        return None
+    return show_as(requested())
 
 
 def use_cores_for(parser) -> int | None:
