@@ -51,6 +51,12 @@ platform's default plan is fixed, so a platform's results do not change.
                 the density, neighbours._capacity).
     camera_candidates  objects in view kept per robot by the grid camera (0: 16).
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
+    near_candidates  robots within IR reach kept per robot for IR and the contact passes
+                (0: not compacted, every robot of the 2 x 2 cells, twice their window
+                row's capacity, 22 at the paper's density); plan_for sets 8 on CPUs,
+                where the IR rays and contact passes over the padded window cost more
+                than picking the few robots within reach first; more are counted as
+                overflow.
     respawn_slots  events finishing in one step that the grid path respawns (draws and
                 places; 0: max(16, n_events / 32)); more stay in place and count as
                 overflow.
@@ -90,6 +96,11 @@ GRID_MIN_ROBOTS = 50
 # with blocks of 128 arenas). Unrolling 4 steps: 1.47e8 vs 1.39e8 at 65536; at 1024 about
 # 2.1e7 either way, for 2-3x the compile time; on CPUs it gains nothing.
 KERNEL_MIN_BATCH = 16384
+
+# Robots within IR reach kept per robot by the grid path on CPUs (Plan.near_candidates):
+# at most 5 were within it in 8 runs of 180 s at 500 robots (docs/scaling.md); GPUs keep
+# every robot of the window until the compaction is timed on one.
+NEAR_CANDIDATES_CPU = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +160,7 @@ class Plan:
     cell_capacity: int = 0
     camera_candidates: int = 0
     radio_candidates: int = 0
+    near_candidates: int = 0
     respawn_slots: int = 0
     comm_reach: float = 0.4
     rng: str = "jax"
@@ -163,11 +175,12 @@ class Plan:
             raise ValueError(f"Plan.neighbours={self.neighbours!r} is not allowed: one of "
                              f"{NEIGHBOURS}")
         for name in ("cell_capacity", "camera_candidates", "radio_candidates",
-                     "respawn_slots", "chain_limit"):
+                     "near_candidates", "respawn_slots", "chain_limit"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                zero = "not compacted" if name == "near_candidates" else "automatic"
                 raise ValueError(f"Plan.{name}={v!r} is out of range: an integer >= 0 "
-                                 "(0: automatic)")
+                                 f"(0: {zero})")
         if isinstance(self.comm_reach, bool) or not isinstance(self.comm_reach, (int, float)) \
                 or not (math.isfinite(self.comm_reach) and self.comm_reach > 0):
             raise ValueError(f"Plan.comm_reach={self.comm_reach!r} is out of range: a finite "
@@ -209,6 +222,7 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
         and math.isinf(config.camera_range) else "xla",
         unroll=4 if gpu and large else 1,
         neighbours="grid" if grid else "all_pairs",
+        near_candidates=NEAR_CANDIDATES_CPU if platform == "cpu" else 0,
         rng="unrolled" if platform == "cpu" else "jax",
         # the all-pairs step only (the grid path's camera and IR have their own forms)
         layout="batch_minor" if platform == "cpu" and not grid else "batch_major",

@@ -126,6 +126,7 @@ class Layout(NamedTuple):
     camera_events: Grid | None
     camera_keep: int        # nearest objects in view kept per robot
     respawn_keep: int       # events finishing in a step tested for clearance
+    near_keep: int = 0      # robots within IR reach kept per robot (0: the whole window)
 
 
 def ir_reach(config: Config) -> float:
@@ -157,7 +158,9 @@ def layout(config: Config, plan: Plan) -> Layout:
         keep = min(slots, plan.camera_candidates or 16)
     radio_keep = min(3 * radio.capacity, plan.radio_candidates or 16)
     respawn = min(config.n_events, plan.respawn_slots or max(16, -(-config.n_events // 32)))
-    return Layout(robots, radio, radio_keep, cam_r, cam_e, keep, respawn)
+    # compacting to as many slots as the window has would only add work
+    near_keep = plan.near_candidates if plan.near_candidates < 2 * robots.capacity else 0
+    return Layout(robots, radio, radio_keep, cam_r, cam_e, keep, respawn, near_keep)
 
 
 class Table(NamedTuple):
@@ -333,7 +336,8 @@ class Block(NamedTuple):
 class Neighbours(NamedTuple):
     """One step's neighbour tables (one arena)."""
     radio: jax.Array            # (R, radio_keep) robots within a cell, increasing index
-    robots: jax.Array           # (R, 2 cap) robots within half a cell (IR, contacts)
+    robots: jax.Array           # (R, 2 cap) robots within half a cell (IR, contacts),
+    #                             or (R, near_keep) those within `near_reach`
     events: jax.Array           # (M, 2 cap) robots within half a cell of each event
     table: Table                # the robot grid (for the respawn's clearance)
     cam_events: Block | None    # (R, Ke) camera candidates: events
@@ -371,6 +375,34 @@ def radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Arra
     return sort_rows(padded.reshape(-1)[flat].reshape(n, -1)), dropped
 
 
+def near_reach(config: Config) -> float:
+    """Largest centre distance (m), at a step's start, at which a pair of robots can
+    matter to the step's IR readings (`ir_reach`: the readings use the poses at the
+    start) or contact passes (2 robot radii plus both robots' motion in a step and the
+    passes' pushes, the 2 cm the robot grid's cells are sized by)."""
+    return max(ir_reach(config), 2 * config.robot_radius + 0.02)
+
+
+def near(config: Config, lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(R, near_keep) int32 each robot's other robots within `near_reach` (n where
+    empty), in the order of the 2 x 2 cells' window (IR and the contact passes take
+    candidates in any order), and (R,) int32 those within reach beyond the kept ones:
+    `close` with the robots out of reach dropped before the IR rays and contact passes
+    run over them (the first near_keep by `first_bits`)."""
+    n = xy.shape[0]
+    grid = lay.robots
+    win = window(grid, table, _close_corner(grid, xy))
+    cand = index(table, win, n)                                                  # (R, 2 cap)
+    dx = xy[:, 0:1] - read(sorted_values(table, xy[:, 0], FAR, grid.capacity), win, FAR)
+    dy = xy[:, 1:2] - read(sorted_values(table, xy[:, 1], FAR, grid.capacity), win, FAR)
+    reach = (near_reach(config) * (1 + 1e-4)) ** 2
+    within = (dx * dx + dy * dy <= reach) & (cand != jnp.arange(n)[:, None]) & (cand < n)
+    slot, dropped = first_bits([within], lay.near_keep)
+    padded = jnp.concatenate([cand, jnp.full((n, 1), n, jnp.int32)], axis=-1)
+    flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * padded.shape[1] + slot).reshape(-1)
+    return padded.reshape(-1)[flat].reshape(n, -1), dropped
+
+
 def sort_rows(x: jax.Array) -> jax.Array:
     """x (R, L) int32 with each row sorted ascending, by ranks (an entry's rank: the
     entries below it, and equal ones before it) and a select per output: (R, L, L)
@@ -390,9 +422,14 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
     xy = pose[:, :2]
     table = build(lay.robots, xy)
     kept, dropped = radio(lay, table, xy)
-    robots = close(lay.robots, table, xy, r, ordered=False)
+    if lay.near_keep:
+        robots, beyond = near(config, lay, table, xy)
+    else:
+        robots = close(lay.robots, table, xy, r, ordered=False)
     ev = close(lay.robots, table, events_xy, r, ordered=False)
     lost = overflow(lay.robots, table) + overflow(lay.radio, table) + jnp.sum(dropped)
+    if lay.near_keep:
+        lost = lost + jnp.sum(beyond)
     cam_e = cam_r = None
     if lay.camera_events is not None:
         te = build(lay.camera_events, events_xy)
@@ -684,5 +721,5 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
 
 __all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "build", "overflow",
            "row_counts", "window", "read", "sorted_values", "index", "candidates", "find",
-           "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
+           "near", "near_reach", "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

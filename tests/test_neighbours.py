@@ -22,9 +22,12 @@ from mjxswarm.state import S1, S2, S3
 N_ROBOTS, N_EVENTS, ARENA = 20, 24, 2.4
 CONFIG = mx.Config(n_robots=N_ROBOTS, n_events=N_EVENTS, arena_size=ARENA, camera_range=0.5,
                    horizon_s=0.64)
-# capacities for the crowded test scenes (15 robots in a 0.5 m square), so nothing overflows
+# capacities for the crowded test scenes (15 robots in a 0.5 m square), so nothing overflows;
+# the robots within IR reach compacted (as the CPU plan does) to fewer slots than the window's
 GRID = mx.plan_for(CONFIG, 1, platform="cpu").replace(neighbours="grid", cell_capacity=32,
-                                                      camera_candidates=48)
+                                                      camera_candidates=48, near_candidates=24)
+# the GPU plan's form: IR and contacts over every robot of the 2 x 2 cells' window
+WHOLE = GRID.replace(near_candidates=0)
 
 
 def _scenes(seed: int, count: int, config=CONFIG, crowd: float = 0.5):
@@ -59,8 +62,8 @@ def _scenes(seed: int, count: int, config=CONFIG, crowd: float = 0.5):
     return jnp.asarray(pose), jnp.asarray(ev), jnp.asarray(colour)
 
 
-def _find(config, pose, ev):
-    return neighbours.find(config, neighbours.layout(config, GRID), pose, ev)
+def _find(config, pose, ev, plan=None):
+    return neighbours.find(config, neighbours.layout(config, plan or GRID), pose, ev)
 
 
 def test_cell_lists_hold_every_object_within_reach_once():
@@ -89,8 +92,10 @@ def test_cell_lists_hold_every_object_within_reach_once():
 
 
 @pytest.mark.xla_optimised
-@pytest.mark.parametrize("variant", ["default", pytest.param("sticky", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("variant", ["default", "whole window",
+                                     pytest.param("sticky", marks=pytest.mark.slow)])
 def test_ir_reception_and_camera_equal_all_pairs_on_random_scenes(variant):
+    plan = WHOLE if variant == "whole window" else GRID
     b = 24
     pose, ev, colour = _scenes(1, b)
     rng = np.random.default_rng(2)
@@ -107,7 +112,7 @@ def test_ir_reception_and_camera_equal_all_pairs_on_random_scenes(variant):
             pose=pose, fsm=fsm, chosen=chosen, emission=emission,
             emission_colours=sticky if config.emission == "sticky" else state_colours(config),
             events_xy=ev, events_colour=colour)
-        near = _find(config, pose, ev)
+        near = _find(config, pose, ev, plan)
         exact = (sensing.ir_readings(config, pose), comms.hear(config, params, state),
                  arena_camera_masks(config, pose, ev, colour))
         masks, dropped = neighbours.camera_masks(config, near.layout, pose, ev, colour,
@@ -120,9 +125,9 @@ def test_ir_reception_and_camera_equal_all_pairs_on_random_scenes(variant):
         return jnp.zeros((N_ROBOTS, 0), jnp.float32)
 
     # "sticky": the reference's emissions and IR table
-    for config in ([CONFIG] if variant == "default" else
-                   [CONFIG.replace(emission="sticky", ir_table="world")]):
-        with execution.active(GRID):
+    for config in ([CONFIG.replace(emission="sticky", ir_table="world")] if variant == "sticky"
+                   else [CONFIG]):
+        with execution.active(plan):
             exact, grid, lost = jax.jit(jax.vmap(lambda p, *a: both(config, p, *a),
                                                  in_axes=(None,) + (0,) * 7))(
                 params, pose, ev, colour, fsm, chosen, emission, sticky)
@@ -137,15 +142,17 @@ def test_ir_reception_and_camera_equal_all_pairs_on_random_scenes(variant):
 
 
 @pytest.mark.xla_optimised
-def test_contact_pushes_equal_all_pairs_in_crowds_and_at_walls():
+@pytest.mark.parametrize("plan", [GRID, WHOLE], ids=["near robots", "whole window"])
+def test_contact_pushes_equal_all_pairs_in_crowds_and_at_walls(plan):
     pose, ev, _ = _scenes(3, 30, crowd=0.9)
     xy = pose[..., :2]
-    with execution.active(GRID):
+    with execution.active(plan):
         def both(p, e):
-            near = _find(CONFIG, p, e)
+            near = _find(CONFIG, p, e, plan)
             return (planar.resolve_contacts(CONFIG, p[:, :2]),
-                    planar.resolve_contacts(CONFIG, p[:, :2], near.robots))
-        exact, grid = jax.jit(jax.vmap(both))(pose, ev)
+                    planar.resolve_contacts(CONFIG, p[:, :2], near.robots), near.overflow)
+        exact, grid, lost = jax.jit(jax.vmap(both))(pose, ev)
+    assert int(jnp.sum(lost)) == 0
     np.testing.assert_array_equal(np.asarray(exact), np.asarray(grid))
     moved = np.abs(np.asarray(exact) - np.asarray(xy)).max(axis=-1)
     assert (moved > 1e-4).mean() > 0.05          # crowded scenes: pushes happen
@@ -377,6 +384,40 @@ def test_radio_beyond_its_candidates_counts_the_drops():
             kept = radio[i][radio[i] < N_ROBOTS]
             assert len(kept) == min(within[i].sum(), 3) and np.all(np.diff(kept) > 0)
             assert within[i][kept].all()
+
+
+def test_near_robots_are_those_within_ir_reach_and_the_rest_counted():
+    pose, ev, _ = _scenes(13, 6, crowd=0.9)
+    for keep in (24, 3):
+        plan = GRID.replace(near_candidates=keep)
+        lay = neighbours.layout(CONFIG, plan)
+        assert lay.near_keep == keep
+        with execution.active(plan):
+            nears, overflows, wholes = jax.jit(jax.vmap(lambda p, e: (
+                lambda f: (f.robots, f.overflow, neighbours.find(
+                    CONFIG, neighbours.layout(CONFIG, WHOLE), p, e).overflow))(
+                neighbours.find(CONFIG, lay, p, e))))(pose, ev)
+        assert nears.shape[-1] == keep
+        reach = neighbours.near_reach(CONFIG)
+        for p, near, overflow, whole in zip(*(np.asarray(a) for a in (pose, nears, overflows, wholes))):
+            d = np.linalg.norm(p[:, None, :2] - p[None, :, :2], axis=-1)
+            within = (d <= reach) & ~np.eye(N_ROBOTS, dtype=bool)
+            # the tables' other sources are the same; the robots beyond the kept counted
+            assert overflow - whole == np.maximum(within.sum(1) - keep, 0).sum()
+            for i in range(N_ROBOTS):
+                kept = near[i][near[i] < N_ROBOTS]
+                assert len(set(kept)) == len(kept) == min(within[i].sum(), keep)
+                assert within[i][kept].all()
+        if keep == 3:
+            assert int(overflows.sum()) > int(wholes.sum())   # crowds do overflow 3 slots
+        else:
+            assert int(overflows.sum()) == int(wholes.sum()) == 0
+    # the window's own size or more: not compacted
+    assert neighbours.layout(CONFIG, GRID.replace(near_candidates=64)).near_keep == 0
+    with pytest.raises(ValueError, match="near_candidates=-1.*0: not compacted"):
+        mx.Plan(near_candidates=-1)
+    assert mx.plan_for(CONFIG, 1, platform="cpu").near_candidates == execution.NEAR_CANDIDATES_CPU
+    assert mx.plan_for(CONFIG, 1, platform="gpu").near_candidates == 0
 
 
 def test_view_windows_hold_everything_the_camera_can_see():
