@@ -44,10 +44,12 @@ def config_for(n: int, camera_range: float, horizon_s: float) -> mx.Config:
 
 
 def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str,
-            chain_limit: int = 0, devices: int = 1) -> dict:
+            chain_limit: int = 0, devices: int = 1, near_candidates: int | None = None) -> dict:
     plan = mx.plan_for(config, batch, devices).replace(neighbours=mode)
     if mode == "grid" and chain_limit:
         plan = plan.replace(chain_limit=chain_limit)
+    if mode == "grid" and near_candidates is not None:
+        plan = plan.replace(near_candidates=near_candidates)
     params = mx.Params.stack([presets.get(setting).params] * batch)
     keys = jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(batch, dtype=jnp.uint32))
     # the batch split over `devices` as `evaluate` splits it (padded to a multiple of the
@@ -79,6 +81,7 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
         lay = neighbours.layout(config, plan)
         row["cells"] = lay.robots.side
         row["capacity"] = lay.robots.capacity
+        row["near_keep"] = lay.near_keep
     return row
 
 
@@ -96,6 +99,9 @@ def main(argv=None) -> None:
     ap.add_argument("--chain-limit", type=int, default=0,
                     help="Plan.chain_limit for the grid rows (GPU plans: native reductions "
                     "over longer axes; 0: the plan's default)")
+    ap.add_argument("--near-candidates", type=int, default=None,
+                    help="Plan.near_candidates for the grid rows (default: the plan's, 8 on "
+                    "CPUs, 0 = the whole window elsewhere)")
     ap.add_argument("--host-devices", type=int, default=1,
                     help="CPU: split each batch over this many XLA host devices "
                     "(mjxswarm.host.show_as: XLA_FLAGS, set before jax starts; "
@@ -108,6 +114,8 @@ def main(argv=None) -> None:
     gpu = a.gpu
     if a.host_devices < 1:
         ap.error(f"--host-devices {a.host_devices}: allowed an integer >= 1")
+    if a.near_candidates is not None and a.near_candidates < 0:
+        ap.error(f"--near-candidates {a.near_candidates}: allowed an integer >= 0")
     host.show_as(a.host_devices)   # before the first computation: jax's CPU client reads it
     if a.host_devices > 1 and (gpu or jax.default_backend() != "cpu"
                                or jax.local_device_count() != a.host_devices):
@@ -143,7 +151,7 @@ def main(argv=None) -> None:
             print(f"budget of {budget:g} s spent: {n} robots {mode} not run", flush=True)
             continue
         show(measure(config_for(n, a.range, horizon), mode, max(1, total // n), a.repeats,
-                     a.setting, a.chain_limit, a.host_devices))
+                     a.setting, a.chain_limit, a.host_devices, a.near_candidates))
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
@@ -154,6 +162,7 @@ def main(argv=None) -> None:
                 date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
                 setting=a.setting, total_robots_per_call=total, horizon_s=horizon,
                 chain_limit=a.chain_limit, host_devices=a.host_devices,
+                near_candidates=a.near_candidates,
                 load=os.getloadavg()[0] if hasattr(os, "getloadavg") else None)
     if a.out:
         tmp = a.out + ".tmp"

@@ -1,11 +1,12 @@
 """How full the neighbour grid's fixed-capacity tables get in real runs (issue 17): for
 each grid of the layout, the occupancy of its window rows (`span` consecutive cells of a
 grid row, the unit a capacity covers) at every step of whole runs, against the capacity
-the layout gives them; and the robots within the radio's reach against the kept ones.
+the layout gives them; and the robots within the radio's reach and within IR reach
+(`neighbours.near_reach`) against the kept ones.
 
     python benchmarks/grid_headroom.py [--robots 500] [--runs 4] [--horizon 6.4]
                                        [--presets fig9a fig3a] [--camera-candidates K]
-                                       [--out FILE.json]
+                                       [--near-candidates K] [--out FILE.json]
 
 Constant density (as bench_scaling.py: arena 1.6 m * sqrt(n / 5), 2 n events,
 camera_range 1 m), the default plan (the grid from 50 robots). Full trajectories by
@@ -78,17 +79,22 @@ def main(argv=None) -> None:
     ap.add_argument("--presets", nargs="+", default=["fig9a", "fig3a"])
     ap.add_argument("--camera-candidates", type=int, default=0,
                     help="Plan.camera_candidates (0: the plan's default, 16)")
+    ap.add_argument("--near-candidates", type=int, default=None,
+                    help="Plan.near_candidates (default: the plan's, 8 on CPUs)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     a = ap.parse_args(argv)
-    if a.robots < 5 or a.runs < 1 or a.horizon <= 0 or a.camera_candidates < 0:
+    if a.robots < 5 or a.runs < 1 or a.horizon <= 0 or a.camera_candidates < 0 \
+            or (a.near_candidates is not None and a.near_candidates < 0):
         ap.error(f"--robots must be >= 5 (got {a.robots}), --runs >= 1 (got {a.runs}), "
                  f"--horizon > 0 (got {a.horizon}), --camera-candidates >= 0 "
-                 f"(got {a.camera_candidates})")
+                 f"(got {a.camera_candidates}), --near-candidates >= 0 (got {a.near_candidates})")
     n = a.robots
     config = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5),
                        camera_range=1.0, horizon_s=a.horizon)
     plan = mx.plan_for(config, 1).replace(neighbours="grid",
                                           camera_candidates=a.camera_candidates)
+    if a.near_candidates is not None:
+        plan = plan.replace(near_candidates=a.near_candidates)
     lay = neighbours.layout(config, plan)
     grids = {"robots (IR, contacts, events; 2 x 2)": (lay.robots, "robots"),
              "radio (3 x 3)": (lay.radio, "robots"),
@@ -97,8 +103,9 @@ def main(argv=None) -> None:
     largest = {k: [] for k in grids}          # each step's largest window row
     mean = {k: [] for k in grids}
     radio = []                                # each step's most robots within reach
+    near = []                                 # ... within IR reach (Plan.near_candidates)
     overflow = []
-    by_source = {"tables (window rows, radio)": 0, "camera (in view beyond camera_keep)": 0,
+    by_source = {"tables (window rows, radio, near)": 0, "camera (in view beyond camera_keep)": 0,
                  "respawn (finishing beyond respawn_keep)": 0}
     count = sources(config, plan, lay)
     in_view = []                              # each step's most objects passing the cheap test
@@ -113,7 +120,7 @@ def main(argv=None) -> None:
             events = np.asarray(out.trajectory.events_xy)
             per_step = np.asarray(count(jnp.asarray(poses), jnp.asarray(events),
                                         out.trajectory.events_colour))
-            by_source["tables (window rows, radio)"] += int(per_step[:, 0].sum())
+            by_source["tables (window rows, radio, near)"] += int(per_step[:, 0].sum())
             by_source["camera (in view beyond camera_keep)"] += int(per_step[:, 1].sum())
             in_view.extend(int(v) for v in per_step[:, 2])
             by_source["respawn (finishing beyond respawn_keep)"] += int(np.maximum(
@@ -127,6 +134,9 @@ def main(argv=None) -> None:
                 tree = cKDTree(poses[t, :, :2])
                 within = tree.query_ball_point(poses[t, :, :2], lay.radio.reach, return_length=True)
                 radio.append(int(within.max()) - 1)          # less the robot itself
+                within = tree.query_ball_point(poses[t, :, :2], neighbours.near_reach(config)
+                                               * (1 + 1e-4), return_length=True)
+                near.append(int(within.max()) - 1)
             print(f"{name} run {run}: overflow {overflow[-1]:g} "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
     rows = []
@@ -140,6 +150,11 @@ def main(argv=None) -> None:
     rows.append(dict(table="radio: robots within reach", capacity=lay.radio_keep,
                      largest=int(seen.max()), p999_of_step_largest=float(np.percentile(seen, 99.9)),
                      mean_row=float("nan"), headroom=lay.radio_keep / max(int(seen.max()), 1)))
+    seen = np.asarray(near)
+    rows.append(dict(table="near: robots within IR reach", capacity=lay.near_keep or 2 * lay.robots.capacity,
+                     largest=int(seen.max()), p999_of_step_largest=float(np.percentile(seen, 99.9)),
+                     mean_row=float("nan"), headroom=(lay.near_keep or 2 * lay.robots.capacity)
+                     / max(int(seen.max()), 1)))
     seen = np.asarray(in_view)
     rows.append(dict(table="camera: objects passing the cheap in-view test", capacity=lay.camera_keep,
                      largest=int(seen.max()), p999_of_step_largest=float(np.percentile(seen, 99.9)),
@@ -153,7 +168,8 @@ def main(argv=None) -> None:
         print(f"| {r['table']} | {r['capacity']} | {r['largest']} | {r['p999_of_step_largest']:.1f} | "
               f"{r['mean_row']:.2f} | {r['headroom']:.2f} |")
     if a.out:
-        meta = dict(robots=n, runs=a.runs, camera_candidates=lay.camera_keep, presets=a.presets, horizon_s=a.horizon, steps=steps,
+        meta = dict(robots=n, runs=a.runs, camera_candidates=lay.camera_keep,
+                    near_candidates=lay.near_keep, presets=a.presets, horizon_s=a.horizon, steps=steps,
                     overflow=overflow, overflow_by_source=by_source, date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
         with open(a.out + ".tmp", "w") as fh:
             json.dump(dict(meta=meta, rows=rows), fh, indent=1)

@@ -22,7 +22,9 @@ cells' slack: a row of 3 cells holding 0.9 robots on average needs 12 slots, whe
   `Plan.radio_candidates` of them within the grid's reach, sorted by index (so that the
   order-fixed sums add the same terms in the same order). IR (rays of 0.144 m centre to
   centre) and the contact passes of the planar physics read the robots in the 2 x 2
-  cells nearest each robot; an event's candidates (contact, credit, the respawn's
+  cells nearest each robot (with `Plan.near_candidates`, the CPU plan's default, only
+  the first that many of them within `near_reach` at the step's start: `near`, so that
+  the rays and passes do not run over the window's empty slots); an event's candidates (contact, credit, the respawn's
   clearance) are the robots in the 2 x 2 cells nearest it. Robots move at most 8 mm per
   step, far less than a cell, so a pair that comes into contact during the step was
   already among the candidates.
@@ -38,7 +40,8 @@ cells' slack: a row of 3 cells holding 0.9 robots on average needs 12 slots, whe
 Overflow is counted, never silently dropped: objects beyond the capacity of any window
 row of a grid (`overflow`: every window row, read or not, so at times too often, never
 too rarely), objects in view beyond the camera's candidates, robots within the radio's
-reach beyond its candidates, events finishing in one step beyond `Plan.respawn_slots`
+reach beyond its candidates, robots within IR reach beyond `Plan.near_candidates`,
+events finishing in one step beyond `Plan.respawn_slots`
 (only the first that many are drawn and placed, `finishing`: the others stay in place),
 and a `Params.comm_range` larger than the grid's reach (then every robot counts one per
 step: pairs may be missed). The run's total is the metric `neighbour_overflow` (0 for
