@@ -363,19 +363,28 @@ def radio(lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.Array, jax.Arra
     robots, the first radio_keep within reach (`first_bits`), then sorted by index by
     ranks (`sort_rows`: no sort op, which XLA's CPU backend runs as a slow library call
     per row)."""
-    n = xy.shape[0]
     grid = lay.radio
     ix, iy = _cells(grid, xy)
-    win = window(grid, table, (ix - 1, iy - 1))
-    cand = index(table, win, n)                                                  # (R, 3 cap)
+    kept, dropped = _within(grid, table, xy, (ix - 1, iy - 1), grid.reach, lay.radio_keep)
+    return sort_rows(kept), dropped
+
+
+def _within(grid: Grid, table: Table, xy: jax.Array, corner, reach: float,
+            keep: int) -> tuple[jax.Array, jax.Array]:
+    """(R, keep) int32 of the robots xy (R, 2) in the window from corner, each robot's
+    first `keep` others (in the window's order) within `reach` m (n where empty), and (R,)
+    int32 those within reach beyond them."""
+    n = xy.shape[0]
+    win = window(grid, table, corner)
+    cand = index(table, win, n)                                                  # (R, K)
     dx = xy[:, 0:1] - read(sorted_values(table, xy[:, 0], FAR, grid.capacity), win, FAR)
     dy = xy[:, 1:2] - read(sorted_values(table, xy[:, 1], FAR, grid.capacity), win, FAR)
-    reach = (grid.reach * (1 + 1e-4)) ** 2
+    reach = (reach * (1 + 1e-4)) ** 2
     within = (dx * dx + dy * dy <= reach) & (cand != jnp.arange(n)[:, None]) & (cand < n)
-    slot, dropped = first_bits([within], lay.radio_keep)
+    slot, dropped = first_bits([within], keep)
     padded = jnp.concatenate([cand, jnp.full((n, 1), n, jnp.int32)], axis=-1)
     flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * padded.shape[1] + slot).reshape(-1)
-    return sort_rows(padded.reshape(-1)[flat].reshape(n, -1)), dropped
+    return padded.reshape(-1)[flat].reshape(n, -1), dropped
 
 
 def near_reach(config: Config) -> float:
@@ -392,18 +401,8 @@ def near(config: Config, lay: Layout, table: Table, xy: jax.Array) -> tuple[jax.
     candidates in any order), and (R,) int32 those within reach beyond the kept ones:
     `close` with the robots out of reach dropped before the IR rays and contact passes
     run over them (the first near_keep by `first_bits`)."""
-    n = xy.shape[0]
     grid = lay.robots
-    win = window(grid, table, _close_corner(grid, xy))
-    cand = index(table, win, n)                                                  # (R, 2 cap)
-    dx = xy[:, 0:1] - read(sorted_values(table, xy[:, 0], FAR, grid.capacity), win, FAR)
-    dy = xy[:, 1:2] - read(sorted_values(table, xy[:, 1], FAR, grid.capacity), win, FAR)
-    reach = (near_reach(config) * (1 + 1e-4)) ** 2
-    within = (dx * dx + dy * dy <= reach) & (cand != jnp.arange(n)[:, None]) & (cand < n)
-    slot, dropped = first_bits([within], lay.near_keep)
-    padded = jnp.concatenate([cand, jnp.full((n, 1), n, jnp.int32)], axis=-1)
-    flat = (jnp.arange(n, dtype=jnp.int32)[:, None] * padded.shape[1] + slot).reshape(-1)
-    return padded.reshape(-1)[flat].reshape(n, -1), dropped
+    return _within(grid, table, xy, _close_corner(grid, xy), near_reach(config), lay.near_keep)
 
 
 def sort_rows(x: jax.Array) -> jax.Array:
