@@ -705,7 +705,10 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
             import warnings
             warnings.warn(f"{lost} of {n} runs overflowed the neighbour grid's tables (column "
                           f"{metrics.OVERFLOW}): those runs differ from the all-pairs ones; "
-                          "raise Plan.cell_capacity or Plan.camera_candidates", stacklevel=2)
+                          "raise the Plan's capacities (camera_candidates first: the camera's "
+                          "kept objects fill first at 500 robots; cell_capacity, "
+                          "radio_candidates, near_candidates, respawn_slots; "
+                          "benchmarks/grid_headroom.py shows which table fills)", stacklevel=2)
     return pd.DataFrame(table)
 
 

@@ -265,7 +265,8 @@ def test_overflow_is_counted_and_reported():
         warnings.simplefilter("always")
         df = mx.simulate(CONFIG, "fig9a", runs=2, seed=0, plan=tight)
     assert (df["neighbour_overflow"] > 0).all()
-    assert any("overflowed the neighbour grid" in str(w.message) for w in caught)
+    assert any("overflowed the neighbour grid" in str(w.message)
+               and "near_candidates" in str(w.message) for w in caught)
     # a radio range beyond the grid's reach counts every robot, every step
     out = mx.evaluate(CONFIG, mx.Params.stack([mx.Params(comm_range=0.9)]),
                       jax.vmap(lambda r: mx.run_key(0, 0, r))(jnp.arange(1, dtype=jnp.uint32)),
