@@ -151,10 +151,10 @@ def main(argv=None) -> None:
                      largest=int(seen.max()), p999_of_step_largest=float(np.percentile(seen, 99.9)),
                      mean_row=float("nan"), headroom=lay.radio_keep / max(int(seen.max()), 1)))
     seen = np.asarray(near)
-    rows.append(dict(table="near: robots within IR reach", capacity=lay.near_keep or 2 * lay.robots.capacity,
+    kept = lay.near_keep or 2 * lay.robots.capacity          # 0: the whole 2 x 2 window
+    rows.append(dict(table="near: robots within IR reach", capacity=kept,
                      largest=int(seen.max()), p999_of_step_largest=float(np.percentile(seen, 99.9)),
-                     mean_row=float("nan"), headroom=(lay.near_keep or 2 * lay.robots.capacity)
-                     / max(int(seen.max()), 1)))
+                     mean_row=float("nan"), headroom=kept / max(int(seen.max()), 1)))
     seen = np.asarray(in_view)
     rows.append(dict(table="camera: objects passing the cheap in-view test", capacity=lay.camera_keep,
                      largest=int(seen.max()), p999_of_step_largest=float(np.percentile(seen, 99.9)),

@@ -129,7 +129,7 @@ class Layout(NamedTuple):
     camera_events: Grid | None
     camera_keep: int        # nearest objects in view kept per robot
     respawn_keep: int       # events finishing in a step tested for clearance
-    near_keep: int = 0      # robots within IR reach kept per robot (0: the whole window)
+    near_keep: int          # robots within IR reach kept per robot (0: the whole window)
 
 
 def ir_reach(config: Config) -> float:
@@ -430,7 +430,7 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
         robots = close(lay.robots, table, xy, r, ordered=False)
     ev = close(lay.robots, table, events_xy, r, ordered=False)
     lost = overflow(lay.robots, table) + overflow(lay.radio, table) + jnp.sum(dropped)
-    if lay.near_keep:
+    if lay.near_keep:   # after the sum above, so that without it the program is as before
         lost = lost + jnp.sum(beyond)
     cam_e = cam_r = None
     if lay.camera_events is not None:
