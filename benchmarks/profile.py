@@ -22,6 +22,7 @@ the batch (`mjxswarm.plan_for`); --steps sets the episode length of hlo and trac
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import glob
 import gzip
 import json
@@ -215,17 +216,20 @@ def rate(batch: int, steps: int, repeats: int) -> None:
 STAGES = ("neighbours", "sense", "decide", "act", "physics", "events", "finish", "emit")
 
 
-def cpu(batch: int, steps: int, top: int = 0, out: str | None = None, robots: int = 5) -> dict:
+def cpu(batch: int, steps: int, top: int = 0, out: str | None = None, robots: int = 5,
+        plan: dict | None = None) -> dict:
     """Per-stage time of the episode loop as it runs (not each stage compiled alone, which
     fuses differently): one profiled call of `evaluate_fn`, every executed XLA thunk
     (fusion, scatter, library call) attributed to the named scope of `sim.step` its
     operations come from (HLO metadata op_name); time per control step. Thunks run on
-    XLA's thread pool, so the total is CPU time (both cores), not wall time."""
+    XLA's thread pool, so the total is CPU time (both cores), not wall time. `plan`: Plan
+    fields to replace in `plan_for`'s plan (as `--plan FIELD=VALUE`)."""
     import re
     import tempfile
     cfg = _config(steps, robots)
     params, keys = _batch(batch)
-    compiled = mx.evaluate_fn(cfg, batch=batch).lower(params, keys).compile()
+    chosen = mx.plan_for(cfg, batch).replace(**(plan or {}))
+    compiled = mx.evaluate_fn(cfg, chosen, batch=batch).lower(params, keys).compile()
     meta = {}
     for line in compiled.as_text().split("\n"):
         m = re.match(r"\s*(?:ROOT )?%([\w.\-]+) = .*?metadata=\{op_name=\"([^\"]*)\"", line)
@@ -292,6 +296,8 @@ def main() -> None:
     a_cpu.add_argument("--robots", type=int, default=5,
                        help="robots per arena (not 5: constant density, camera_range 1 m)")
     a_cpu.add_argument("--dir", default=None, help="where to keep the trace (default: a temp folder)")
+    a_cpu.add_argument("--plan", action="append", default=[], metavar="FIELD=VALUE",
+                       help="a Plan field to replace (integer or name), e.g. cell_capacity=1; repeatable")
     a = ap.parse_args()
     if a.what == "hlo":
         hlo(a.batch, a.path, a.steps)
@@ -305,7 +311,15 @@ def main() -> None:
             with open(a.json, "w") as f:
                 json.dump({"batch": a.batch, "h100": H100, "rows": rows}, f, indent=1)
     elif a.what == "cpu":
-        cpu(a.batch, a.steps, a.top, a.dir, a.robots)
+        fields = {}
+        for item in a.plan:
+            key, sep, value = item.partition("=")
+            names = [f.name for f in dataclasses.fields(mx.Plan)]
+            if not sep or key not in names:
+                ap.error(f"--plan {item!r}: expected FIELD=VALUE with FIELD one of "
+                         f"{', '.join(names)}")
+            fields[key] = int(value) if value.lstrip("-").isdigit() else value
+        cpu(a.batch, a.steps, a.top, a.dir, a.robots, fields)
     else:
         stages(a.batch)
 
