@@ -78,7 +78,7 @@ def main(argv=None) -> None:
     ap.add_argument("--horizon", type=float, default=6.4, help="episode length (s)")
     ap.add_argument("--presets", nargs="+", default=["fig9a", "fig3a"])
     ap.add_argument("--camera-candidates", type=int, default=0,
-                    help="Plan.camera_candidates (0: the plan's default, 16)")
+                    help="Plan.camera_candidates (0: the plan's, 24 on CPUs, 16 elsewhere)")
     ap.add_argument("--near-candidates", type=int, default=None,
                     help="Plan.near_candidates (default: the plan's, 8 on CPUs)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
@@ -91,8 +91,9 @@ def main(argv=None) -> None:
     n = a.robots
     config = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5),
                        camera_range=1.0, horizon_s=a.horizon)
-    plan = mx.plan_for(config, 1).replace(neighbours="grid",
-                                          camera_candidates=a.camera_candidates)
+    plan = mx.plan_for(config, 1).replace(neighbours="grid")
+    if a.camera_candidates:
+        plan = plan.replace(camera_candidates=a.camera_candidates)
     if a.near_candidates is not None:
         plan = plan.replace(near_candidates=a.near_candidates)
     lay = neighbours.layout(config, plan)

@@ -49,7 +49,8 @@ platform's default plan is fixed, so a platform's results do not change.
                 GRID_MIN_ROBOTS robots per arena.
     cell_capacity  objects per grid cell; a window row of k cells holds k times that (0: from
                 the density, neighbours._capacity).
-    camera_candidates  objects in view kept per robot by the grid camera (0: 16).
+    camera_candidates  objects in view kept per robot by the grid camera (0: 16; plan_for
+                sets 24 on CPUs).
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
     near_candidates  robots within IR reach kept per robot for IR and the contact passes
                 (0: not compacted, every robot of the 2 x 2 cells, twice their window
@@ -101,6 +102,11 @@ KERNEL_MIN_BATCH = 16384
 # at most 5 were within it in 8 runs of 180 s at 500 robots (docs/scaling.md); GPUs keep
 # every robot of the window until the compaction is timed on one.
 NEAR_CANDIDATES_CPU = 8
+# Objects in view kept per robot by the grid camera on CPUs (Plan.camera_candidates): with
+# 16 (the default elsewhere) 4 of 8 runs of 180 s at 500 robots overflowed, at most 18
+# objects passing the cheap in-view test (docs/scaling.md); GPUs keep 16 until 24 is timed
+# on one.
+CAMERA_CANDIDATES_CPU = 24
 
 
 @dataclasses.dataclass(frozen=True)
@@ -222,6 +228,7 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
         and math.isinf(config.camera_range) else "xla",
         unroll=4 if gpu and large else 1,
         neighbours="grid" if grid else "all_pairs",
+        camera_candidates=CAMERA_CANDIDATES_CPU if platform == "cpu" else 0,
         near_candidates=NEAR_CANDIDATES_CPU if platform == "cpu" else 0,
         rng="unrolled" if platform == "cpu" else "jax",
         # the all-pairs step only (the grid path's camera and IR have their own forms)

@@ -421,6 +421,18 @@ def test_near_robots_are_those_within_ir_reach_and_the_rest_counted():
     assert mx.plan_for(CONFIG, 1, platform="gpu").near_candidates == 0
 
 
+def test_plans_keep_24_camera_candidates_on_cpus_and_16_elsewhere():
+    # 500 robots at the paper's density: 18 objects passed the cheap in-view test in runs
+    # of 180 s (docs/scaling.md), more than the 16 kept elsewhere
+    big = mx.Config(n_robots=500, n_events=1000, arena_size=16.0, camera_range=1.0)
+    cpu, gpu = (neighbours.layout(big, mx.plan_for(big, 2, platform=p)) for p in ("cpu", "gpu"))
+    assert cpu.camera_keep == execution.CAMERA_CANDIDATES_CPU == 24
+    assert gpu.camera_keep == 16
+    # an explicit choice stands on any platform
+    assert neighbours.layout(big, mx.plan_for(big, 2, platform="cpu").replace(
+        camera_candidates=16)).camera_keep == 16
+
+
 def test_view_windows_hold_everything_the_camera_can_see():
     # 20,000 random headings and positions (walls included), objects on the view cone's
     # far arc and edges: each lies in the 3 x 3 cells from the view corner

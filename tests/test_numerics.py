@@ -26,6 +26,7 @@ def test_default_plans_follow_platform_devices_and_per_device_batch():
     c = mx.Config()
     assert CPU_FORM == Plan(reductions="native", materialise=True, camera="xla", unroll=1,
                             rng="unrolled", layout="batch_minor",
+                            camera_candidates=execution.CAMERA_CANDIDATES_CPU,
                             near_candidates=execution.NEAR_CANDIDATES_CPU)
     assert GPU_FORM == Plan(reductions="chains", materialise=False, camera="xla", unroll=1)
     big = plan_for(c, 65536, 1, "gpu")
