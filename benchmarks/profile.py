@@ -17,7 +17,8 @@
                                                       the step's named scopes)
 
 All use setting fig9a (public: every stage does work) and the default execution plan for
-the batch (`mjxswarm.plan_for`); --steps sets the episode length of hlo and trace.
+the batch (`mjxswarm.plan_for`; cpu takes `--plan FIELD=VALUE` to replace its fields);
+--steps sets the episode length of hlo and trace.
 """
 from __future__ import annotations
 
