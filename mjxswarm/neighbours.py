@@ -166,6 +166,24 @@ def layout(config: Config, plan: Plan) -> Layout:
     return Layout(robots, radio, radio_keep, cam_r, cam_e, keep, respawn, near_keep)
 
 
+def signature(config: Config, plan: Plan) -> str | None:
+    """The grid's sizes under `plan` as text (cells, window rows' capacities, kept
+    candidates): what of a plan can change a run's results, since a table that overflows
+    drops other entries under other sizes (sweeps refuse to resume across a change of
+    it). None on the all-pairs path."""
+    if plan.neighbours != "grid":
+        return None
+    lay = layout(config, plan)
+    parts = [f"cell {lay.robots.cell:.6g} m", f"robots {lay.robots.capacity}",
+             f"radio {lay.radio.capacity} kept {lay.radio_keep}",
+             f"near kept {lay.near_keep or 'all'}", f"respawn {lay.respawn_keep}"]
+    if lay.camera_events is not None:
+        parts.append(f"camera cell {lay.camera_events.cell:.6g} m, events "
+                     f"{lay.camera_events.capacity}, robots {lay.camera_robots.capacity}, "
+                     f"kept {lay.camera_keep}")
+    return "; ".join(parts)
+
+
 class Table(NamedTuple):
     order: jax.Array      # (N,) int32 the objects sorted by cell, each cell's in increasing index
     start: jax.Array      # (side * side + 1,) int32 where each cell's objects begin in
@@ -721,7 +739,7 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
         done.astype(jnp.int32), mode="drop")
 
 
-__all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "build", "overflow",
+__all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "signature", "build", "overflow",
            "row_counts", "window", "read", "sorted_values", "index", "candidates", "find",
            "near", "near_reach", "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

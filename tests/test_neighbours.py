@@ -431,6 +431,11 @@ def test_plans_keep_24_camera_candidates_on_cpus_and_16_elsewhere():
     # an explicit choice stands on any platform
     assert neighbours.layout(big, mx.plan_for(big, 2, platform="cpu").replace(
         camera_candidates=16)).camera_keep == 16
+    # so the grid's sizes differ by platform, and sweeps record them (sweep/run.py)
+    on_cpu, on_gpu = (neighbours.signature(big, mx.plan_for(big, 2, platform=p))
+                      for p in ("cpu", "gpu"))
+    assert "kept 24" in on_cpu and "kept 16" in on_gpu and on_cpu != on_gpu
+    assert neighbours.signature(mx.Config(), mx.plan_for(mx.Config(), 2, platform="cpu")) is None
 
 
 def test_view_windows_hold_everything_the_camera_can_see():

@@ -145,6 +145,22 @@ def test_resume_refuses_a_changed_sweep(tiny):
     assert len(list((g2 / "chunks").glob("chunk_*.parquet"))) == 5
 
 
+def test_resume_refuses_other_neighbour_grid_sizes(tiny, monkeypatch):
+    # the grid's sizes are the platform's plan defaults (24 camera candidates on CPUs, 16 on
+    # GPUs): a run that overflows differs under other sizes, so a sweep begun under one set
+    # (or, as here, on the all-pairs path: no sizes recorded) is not resumed under another
+    d, f, s, _, _ = tiny
+    from mjxswarm import neighbours
+    monkeypatch.setattr(neighbours, "signature", lambda config, plan: "cell 0.41 m; kept 24")
+    g = d / "five" / "tiny"
+    before = (g / "runs.parquet").read_bytes()
+    with pytest.raises(sweep.SweepError, match="neighbour grid's sizes .*: None then, "
+                                               "cell 0.41 m; kept 24 now"):
+        sweep.run(s, d / "five", resume=True, quiet=True)
+    assert (g / "runs.parquet").read_bytes() == before
+    assert len(list((g / "chunks").glob("chunk_*.parquet"))) == 5
+
+
 @pytest.mark.slow   # long (issue 15: the default suite within 6 min)
 def test_one_and_four_devices_identical(tiny):
     d, f, _, _, _ = tiny

@@ -3,6 +3,7 @@ the summary table and figure."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import time
@@ -43,6 +44,12 @@ def _chunk_frame(sweep: Sweep, start: int, stop: int, chunk_size: int,
 
 def _chunk_path(chunks_dir: Path, i: int) -> Path:
     return chunks_dir / f"chunk_{i:06d}.parquet"
+
+
+def _short(key: str, value) -> str:
+    """A fingerprint entry for a message: hashes cut to 12 characters, the grid's sizes
+    whole."""
+    return str(value) if key == "neighbours" else str(value)[:12]
 
 
 def _chunk_metadata(plan_hash: str, i: int, start: int, stop: int, frame: pd.DataFrame) -> dict:
@@ -203,12 +210,13 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
     manifest.json} and chunks/ (for resume). Returns the manifest (paths under "files").
 
     resume: keep the finished chunks of an earlier run of the same sweep and run the rest;
-    refused (SweepError) when the sweep file, runs, seed or backend changed. Under
+    refused (SweepError) when the sweep file, runs, seed or backend changed, or (on the
+    neighbour grid) the grid's sizes, which are the platform's plan defaults. Under
     jax.distributed, process p runs chunks p, p+P, p+2P, ... (shared OUT needed) and
     process 0 writes the outputs. formats: the figure's formats ("png", "pdf", "svg");
     a two-axis grid is drawn as heatmaps, anything else as bars."""
     import jax
-    from .. import plots, sim, tables
+    from .. import neighbours, plots, sim, tables
     from .._progress import tqdm_class
     tqdm = tqdm_class()
     t_wall = time.perf_counter()
@@ -223,6 +231,12 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
     chunks_dir = folder / "chunks"
     plan_path = chunks_dir / "plan.json"
     fingerprint = sweep.fingerprint()
+    # the grid's sizes are the platform's (Plan defaults): where a table overflows, runs
+    # under other sizes differ, so a resume must not mix them (absent on all pairs)
+    grid_sizes = neighbours.signature(sweep.config,
+                                      execution.plan_for(sweep.config, 1, n_dev, platform))
+    if grid_sizes is not None:
+        fingerprint["neighbours"] = grid_sizes
     arena_bytes = per_arena_bytes(sweep.config)
     budget = memory_budget(platform, memory_gib, n_dev)
 
@@ -254,9 +268,11 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
             what = {"sha256": "the sweep file's contents", "runs": "--runs / runs",
                     "seed": "--seed / seed", "backend": "--backend / backend",
                     "results": "the resolved sweep (config, parameters, labels, runs, seed "
-                               "or package version)"}
+                               "or package version)",
+                    "neighbours": "the neighbour grid's sizes (the execution plan's defaults "
+                                  "for this platform or version)"}
             detail = "; ".join(
-                f"{what[k]}: {str(old.get(k))[:12]} then, {str(fingerprint[k])[:12]} now"
+                f"{what[k]}: {_short(k, old.get(k))} then, {_short(k, fingerprint[k])} now"
                 for k in changed)
             raise SweepError(
                 f"cannot --resume {folder}: the sweep changed since that run started "
@@ -294,6 +310,8 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
     _barrier("mjxswarm.sweep.plan")
 
     plan_hash = fingerprint["results"]
+    if grid_sizes is not None:   # chunk files name the grid's sizes too
+        plan_hash = hashlib.sha256((plan_hash + "\0" + grid_sizes).encode()).hexdigest()
     done, rejected = set(), []
     for i, (a, b) in enumerate(chunks):
         df, why = _read_chunk(_chunk_path(chunks_dir, i), sweep, plan_hash, i, a, b)
