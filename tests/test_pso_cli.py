@@ -164,6 +164,20 @@ def test_resume_refuses_changed_file(tmp_path, weighted_run, capsys):
     assert "refusing to resume" in capsys.readouterr().err
 
 
+def test_resume_refuses_other_neighbour_grid_sizes(tmp_path, weighted_run, capsys, monkeypatch):
+    # the checkpoint records the grid's sizes (the platform's plan defaults: 24 camera
+    # candidates on CPUs, 16 on GPUs); this one was written on the all-pairs path
+    ref_out, ref_path = weighted_run
+    from mjxswarm import neighbours
+    monkeypatch.setattr(neighbours, "signature", lambda config, plan: "cell 0.41 m; kept 24")
+    before = (ref_out / "checkpoint.npz").read_bytes()
+    assert main([str(ref_path), "--out", str(ref_out.parent), "--quiet", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "other neighbour grid sizes" in err
+    assert "none, all pairs then, cell 0.41 m; kept 24 now" in err
+    assert (ref_out / "checkpoint.npz").read_bytes() == before
+
+
 @pytest.mark.parametrize("edit, message", [
     (("[pso]", "[pso]\nparticle = 3"), r"tiny.toml:\d+: pso.particle: unknown key 'particle'; valid keys here: particles"),
     (('[search.theta]', '[search.thetta]'), r"tiny.toml:\d+: search.thetta: unknown key 'thetta'; valid keys here: theta, steepness"),

@@ -19,12 +19,22 @@ class TuneError(ValueError):
     foreign checkpoint); the message says what to do."""
 
 
+def grid_sizes(spec: TuneSpec) -> str:
+    """The neighbour grid's sizes this platform's plan gives the spec's Config
+    (`neighbours.signature`; "" on the all-pairs path): a run that overflows a table
+    differs under other sizes, and CPUs and GPUs keep different candidates, so a
+    checkpoint is resumed only under the sizes it was written with."""
+    from .. import execution, neighbours
+    return neighbours.signature(spec.config, execution.plan_for(spec.config, 1)) or ""
+
+
 def save(path: Path, spec: TuneSpec, state, done: int, history: dict,
                      convergence: dict) -> None:
     arrays = {f"state/{k}": v for k, v in core.state_to_arrays(state).items()}
     arrays.update({f"history/{k}": np.asarray(v) for k, v in history.items()})
     arrays.update({f"convergence/{k}": np.asarray(v) for k, v in convergence.items()})
     arrays["fingerprint"] = np.array(spec.fingerprint())
+    arrays["neighbours"] = np.array(grid_sizes(spec))
     arrays["done"] = np.array(done)
     arrays["checksum"] = np.array(arrays_checksum(arrays))
     buf = _bytes_io.BytesIO()
@@ -64,6 +74,14 @@ def load(path: Path, spec: TuneSpec):
             f"{path}: refusing to resume: the checkpoint was written for a different "
             "tuning file or different --particles/--iterations/--runs/--seed (or another "
             "resolved setting or package version); run without --resume to start over")
+    # checkpoints from before the sizes were recorded: as on the all-pairs path
+    then, now = str(arrays.get("neighbours", "")), grid_sizes(spec)
+    if then != now:
+        raise TuneError(
+            f"{path}: refusing to resume: the checkpoint was written under other neighbour "
+            f"grid sizes (the execution plan's defaults for a platform or version: "
+            f"{then or 'none, all pairs'} then, {now or 'none, all pairs'} now); run without "
+            "--resume to start over, or resume on the platform that wrote it")
     done = arrays["done"]
     if done.shape != () or done.dtype.kind not in "iu" or not 0 <= int(done) <= spec.iterations:
         raise damaged(f"done={done!r}, allowed an integer 0..{spec.iterations}")
