@@ -23,7 +23,6 @@ the batch (`mjxswarm.plan_for`; cpu takes `--plan FIELD=VALUE` to replace its fi
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import glob
 import gzip
 import json
@@ -312,14 +311,13 @@ def main() -> None:
             with open(a.json, "w") as f:
                 json.dump({"batch": a.batch, "h100": H100, "rows": rows}, f, indent=1)
     elif a.what == "cpu":
+        from plan_ab import parse   # this folder: the script's own
         fields = {}
         for item in a.plan:
-            key, sep, value = item.partition("=")
-            names = [f.name for f in dataclasses.fields(mx.Plan)]
-            if not sep or key not in names:
-                ap.error(f"--plan {item!r}: expected FIELD=VALUE with FIELD one of "
-                         f"{', '.join(names)}")
-            fields[key] = int(value) if value.lstrip("-").isdigit() else value
+            try:
+                fields.update(parse(item))
+            except ValueError as e:
+                ap.error(f"--plan: {e}")
         cpu(a.batch, a.steps, a.top, a.dir, a.robots, fields)
     else:
         stages(a.batch)
