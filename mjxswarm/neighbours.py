@@ -71,7 +71,7 @@ import numpy as np
 from . import camera as _camera
 from .bitmask import ZERO, span_word
 from .config import IR_HEADINGS, IR_LUT_DISTANCE, IR_WORLD_DISTANCE, IR_WORLD_VALUE, Config, Params
-from .execution import Plan
+from .execution import Plan, plan_for
 from .geometry import ray_wall_distance
 from .state import S2, SimState
 from .numerics import chain_all, chain_any, chain_min, chain_or, materialise, ordered_sum
@@ -182,6 +182,13 @@ def signature(config: Config, plan: Plan) -> str | None:
                      f"{lay.camera_events.capacity}, robots {lay.camera_robots.capacity}, "
                      f"kept {lay.camera_keep}")
     return "; ".join(parts)
+
+
+def platform_signature(config: Config) -> str | None:
+    """`signature` under the default plan of this process's platform (`plan_for`; the
+    sizes depend on the platform only, not on the batch or device count): what sweeps and
+    tuning runs record, to resume only under the sizes they began with."""
+    return signature(config, plan_for(config, 1))
 
 
 class Table(NamedTuple):
@@ -739,7 +746,7 @@ def credit(n_robots: int, n_colours: int, who: jax.Array, colour: jax.Array,
         done.astype(jnp.int32), mode="drop")
 
 
-__all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "signature", "build", "overflow",
+__all__ = ["Grid", "Layout", "Neighbours", "Table", "Window", "layout", "signature", "platform_signature", "build", "overflow",
            "row_counts", "window", "read", "sorted_values", "index", "candidates", "find",
            "near", "near_reach", "ir_readings", "hear", "camera_masks", "contact_pairs", "contacts", "worker",
            "clear_of_robots", "finishing", "respawn_overflow", "credit", "comm_overflow", "ir_reach", "close", "make_grid"]

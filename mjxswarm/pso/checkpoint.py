@@ -24,8 +24,8 @@ def grid_sizes(spec: TuneSpec) -> str:
     (`neighbours.signature`; "" on the all-pairs path): a run that overflows a table
     differs under other sizes, and CPUs and GPUs keep different candidates, so a
     checkpoint is resumed only under the sizes it was written with."""
-    from .. import execution, neighbours
-    return neighbours.signature(spec.config, execution.plan_for(spec.config, 1)) or ""
+    from .. import neighbours
+    return neighbours.platform_signature(spec.config) or ""
 
 
 def save(path: Path, spec: TuneSpec, state, done: int, history: dict,

@@ -233,8 +233,7 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
     fingerprint = sweep.fingerprint()
     # the grid's sizes are the platform's (Plan defaults): where a table overflows, runs
     # under other sizes differ, so a resume must not mix them (absent on all pairs)
-    grid_sizes = neighbours.signature(sweep.config,
-                                      execution.plan_for(sweep.config, 1, n_dev, platform))
+    grid_sizes = neighbours.platform_signature(sweep.config)
     if grid_sizes is not None:
         fingerprint["neighbours"] = grid_sizes
     arena_bytes = per_arena_bytes(sweep.config)
