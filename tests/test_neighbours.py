@@ -533,3 +533,37 @@ def test_headroom_recount_matches_the_grid_overflow():
             assert occ.sum() >= len(xy)           # every object in some window row
             counted += want
     assert counted > 0                            # the crowds do overflow at 2 per cell
+
+
+def test_table_reuse_bound_runs_the_models_program_when_tables_are_fresh():
+    """benchmarks/table_reuse_bound.py's blocks of K steps sharing one table build: with
+    K = 1 they run the plan's program (the same outputs bit for bit), so its rows for
+    K > 1 time the model's step with only the table builds left out; an --every that does
+    not divide the episode is refused."""
+    import importlib.util
+    import pathlib
+    import sys
+
+    root = pathlib.Path(__file__).parents[1] / "benchmarks"
+    sys.path.insert(0, str(root))
+    try:
+        spec = importlib.util.spec_from_file_location("table_reuse_bound",
+                                                      root / "table_reuse_bound.py")
+        bound = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bound)
+        plain = bound.plan_ab.program(20, {}, 40, 0.64, "fig9a")
+        with bound.tables_every(1):
+            blocks = bound.plan_ab.program(20, {}, 40, 0.64, "fig9a")
+        with bound.tables_every(5):
+            stale = bound.plan_ab.program(20, {}, 40, 0.64, "fig9a")
+    finally:
+        sys.path.remove(str(root))
+    from mjxswarm import sim
+    assert sim.run_from.__module__ == "mjxswarm.sim"     # the patch ends with its block
+    a, b, c = plain["call"](), blocks["call"](), stale["call"]()
+    assert "neighbours='grid'" in plain["plan"]
+    for name in a:
+        np.testing.assert_array_equal(np.asarray(a[name]), np.asarray(b[name]))
+    assert np.asarray(c["tasks"]).shape == np.asarray(a["tasks"]).shape
+    with pytest.raises(SystemExit):
+        bound.main(["--every", "3", "--horizon", "0.64"])

@@ -1,0 +1,100 @@
+"""How far the grid's speed at 500 robots could rise if its neighbour tables were built
+once every K steps instead of every step (issue 17, item 3: Verlet-style reuse), timed in
+turn in one process against the 5-robot reference at the same total robot count per call.
+
+    python benchmarks/table_reuse_bound.py [--every 1 10 100] [--plan FIELD=VALUE,...]
+           [--robots 500] [--total 1000] [--horizon 6.4] [--reps 3] [--out FILE.json]
+
+Each variant runs the episode as blocks of K steps: `neighbours.find` from the state at a
+block's start, and the block's K steps (`sim.step`, unchanged) all reading those tables.
+**Timings only: for K > 1 the tables are stale** (robots have moved, events respawned),
+so the results are not the model's (`outputs = first's`: no). A real reuse would build
+them with a skin and refilter each step, doing more work than this, never less: these rows
+are an upper bound on what any table reuse could give. K = 1 is the model's own program
+run through the same blocks (its outputs equal the plan's, bit for bit). The episode's steps must be a
+multiple of every K. --plan replaces Plan fields in every grid row (with capacities
+below what runs need, `benchmarks/capacity_bound.py`'s, the rows bound both savings at
+once). The first grid row, `the plan`, is the plan's program as it is.
+
+Each program's best of --reps calls, robot-steps/s and the ratio to the 5-robot program
+(all pairs, exact camera), as `benchmarks/plan_ab.py` (whose machinery this uses) prints
+them.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import jax  # noqa: E402
+
+import plan_ab  # noqa: E402
+from mjxswarm import execution, neighbours, sim  # noqa: E402
+from bench_scaling import config_for  # noqa: E402
+
+
+@contextlib.contextmanager
+def tables_every(k: int):
+    """While tracing: sim.run_from as blocks of k steps sharing one `neighbours.find`."""
+    run_from, find = sim.run_from, neighbours.find
+
+    def blocks(config, params, state, unroll=None, length=None):
+        length = config.n_steps if length is None else length
+        plan = execution.current()
+
+        def block(state, _):
+            near = find(config, neighbours.layout(config, plan), state.pose, state.events_xy)
+
+            def body(s, _):
+                return sim.step(config, params, s)[0], None
+            neighbours.find = lambda *a, **kw: near     # the step reads this block's tables
+            try:
+                return jax.lax.scan(body, state, None, length=k)[0], None
+            finally:
+                neighbours.find = find
+        return jax.lax.scan(block, state, None, length=length // k)[0]
+
+    sim.run_from = blocks
+    try:
+        yield
+    finally:
+        sim.run_from, neighbours.find = run_from, find
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--every", type=int, nargs="+", default=[1, 10, 100],
+                    help="steps per table build, one variant each")
+    ap.add_argument("--plan", default="", help="Plan FIELD=VALUE,... replaced in every grid "
+                    "variant (as plan_ab.py's variants; e.g. capacity_bound.py's small ones)")
+    plan_ab.arguments(ap, 3)
+    ap.set_defaults(horizon=6.4)
+    a = ap.parse_args(argv)
+    steps = config_for(a.robots, 1.0, a.horizon).n_steps
+    bad = [k for k in a.every if k < 1 or steps % k]
+    if bad:
+        ap.error(f"--every {bad}: allowed divisors of the episode's {steps} steps (--horizon "
+                 f"{a.horizon} s)")
+    try:
+        fields = plan_ab.parse(a.plan)
+    except ValueError as e:
+        ap.error(str(e))
+    if a.robots <= 5 or a.total < a.robots or a.reps < 1:
+        ap.error(f"--robots {a.robots} (> 5), --total {a.total} (>= robots), --reps {a.reps} "
+                 "(>= 1)")
+    progs = {plan_ab.REFERENCE: plan_ab.program(5, None, a.total, a.horizon, a.setting),
+             "the plan": plan_ab.program(a.robots, fields, a.total, a.horizon, a.setting)}
+    for k in a.every:
+        name = f"tables every {k} step{'s' if k > 1 else ''}" + (" (bound)" if k > 1 else "")
+        with tables_every(k):
+            progs[name] = plan_ab.program(a.robots, fields, a.total, a.horizon, a.setting)
+        print(f"compiled {name}: {progs[name]['compile_s']:.1f} s", flush=True)
+    rows = plan_ab.compare(progs, a.reps, "the plan")
+    plan_ab.report(rows, a.out, dict(horizon_s=a.horizon, total=a.total, reps=a.reps,
+                                     setting=a.setting, every=a.every, plan_fields=fields))
+
+
+if __name__ == "__main__":
+    main()
