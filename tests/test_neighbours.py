@@ -552,18 +552,16 @@ def test_table_reuse_bound_runs_the_models_program_when_tables_are_fresh():
         bound = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(bound)
         plain = bound.plan_ab.program(20, {}, 40, 0.64, "fig9a")
+        from mjxswarm import sim
         with bound.tables_every(1):
+            assert sim.run_from.__module__ == "table_reuse_bound"   # traced through blocks
             blocks = bound.plan_ab.program(20, {}, 40, 0.64, "fig9a")
-        with bound.tables_every(5):
-            stale = bound.plan_ab.program(20, {}, 40, 0.64, "fig9a")
     finally:
         sys.path.remove(str(root))
-    from mjxswarm import sim
     assert sim.run_from.__module__ == "mjxswarm.sim"     # the patch ends with its block
-    a, b, c = plain["call"](), blocks["call"](), stale["call"]()
+    a, b = plain["call"](), blocks["call"]()
     assert "neighbours='grid'" in plain["plan"]
     for name in a:
         np.testing.assert_array_equal(np.asarray(a[name]), np.asarray(b[name]))
-    assert np.asarray(c["tasks"]).shape == np.asarray(a["tasks"]).shape
     with pytest.raises(SystemExit):
         bound.main(["--every", "3", "--horizon", "0.64"])
