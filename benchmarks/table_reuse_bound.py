@@ -11,10 +11,10 @@ block's start, and the block's K steps (`sim.step`, unchanged) all reading those
 so the results are not the model's (`outputs = first's`: no). A real reuse would build
 them with a skin and refilter each step, doing more work than this, never less: these rows
 are an upper bound on what any table reuse could give. K = 1 is the model's own program
-run through the same blocks (its outputs equal the plan's, bit for bit). The episode's steps must be a
-multiple of every K. --plan replaces Plan fields in every grid row (with capacities
-below what runs need, `benchmarks/capacity_bound.py`'s, the rows bound both savings at
-once). The first grid row, `the plan`, is the plan's program as it is.
+run through the same blocks (its outputs equal the plan's, bit for bit). The episode's
+steps must be a multiple of every K. --plan replaces Plan fields in every grid row (with
+capacities below what runs need, `benchmarks/capacity_bound.py`'s, the rows bound both
+savings at once). The first grid row, `the plan`, is the plan's program as it is.
 
 Each program's best of --reps calls, robot-steps/s and the ratio to the 5-robot program
 (all pairs, exact camera), as `benchmarks/plan_ab.py` (whose machinery this uses) prints
@@ -72,6 +72,8 @@ def main(argv=None) -> None:
     plan_ab.arguments(ap, 3)
     ap.set_defaults(horizon=6.4)
     a = ap.parse_args(argv)
+    if not a.horizon > 0:
+        ap.error(f"--horizon {a.horizon}: allowed a number of seconds > 0")
     steps = config_for(a.robots, 1.0, a.horizon).n_steps
     bad = [k for k in a.every if k < 1 or steps % k]
     if bad:
