@@ -15,6 +15,7 @@ for bit, and each variant's `neighbour_overflow` per run.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -133,18 +134,27 @@ def arguments(ap: argparse.ArgumentParser, reps: int) -> None:
     ap.add_argument("--out", default=None, help="JSON file of the rows")
 
 
-def run(ap: argparse.ArgumentParser, a: argparse.Namespace, variants: dict) -> None:
-    """Compile the reference and every variant {name: Plan fields}, compare, report."""
-    if a.robots <= 5 or a.total < a.robots or a.reps < 1 or a.horizon <= 0:
+def check(ap: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    """Refuse `arguments`' values out of range (argparse's error: names value and range)."""
+    if a.robots <= 5 or a.total < a.robots or a.reps < 1 or not a.horizon > 0:
         ap.error(f"--robots {a.robots} (> 5), --total {a.total} (>= robots), --reps {a.reps} "
                  f"(>= 1), --horizon {a.horizon} (> 0)")
+
+
+def run(ap: argparse.ArgumentParser, a: argparse.Namespace, variants: dict,
+        traced: dict | None = None, meta: dict | None = None) -> None:
+    """Compile the reference and every variant {name: Plan fields}, compare, report.
+    traced: {name: a context manager factory} a variant is compiled inside (benchmarks
+    that change how the step is traced); meta: more entries for the JSON file's meta."""
+    check(ap, a)
     progs = {REFERENCE: program(5, None, a.total, a.horizon, a.setting)}
     for name, fields in variants.items():
-        progs[name] = program(a.robots, fields, a.total, a.horizon, a.setting)
+        with (traced or {}).get(name, contextlib.nullcontext)():
+            progs[name] = program(a.robots, fields, a.total, a.horizon, a.setting)
         print(f"compiled {name}: {progs[name]['compile_s']:.1f} s", flush=True)
     rows = compare(progs, a.reps, next(iter(variants)))
     report(rows, a.out, dict(horizon_s=a.horizon, total=a.total, reps=a.reps,
-                             setting=a.setting, variants=list(variants)))
+                             setting=a.setting, variants=list(variants), **(meta or {})))
 
 
 def main(argv=None) -> None:

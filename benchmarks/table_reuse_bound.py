@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import os
 import sys
 
@@ -72,8 +73,7 @@ def main(argv=None) -> None:
     plan_ab.arguments(ap, 3)
     ap.set_defaults(horizon=6.4)
     a = ap.parse_args(argv)
-    if not a.horizon > 0:
-        ap.error(f"--horizon {a.horizon}: allowed a number of seconds > 0")
+    plan_ab.check(ap, a)
     steps = config_for(a.robots, 1.0, a.horizon).n_steps
     bad = [k for k in a.every if k < 1 or steps % k]
     if bad:
@@ -83,19 +83,11 @@ def main(argv=None) -> None:
         fields = plan_ab.parse(a.plan)
     except ValueError as e:
         ap.error(str(e))
-    if a.robots <= 5 or a.total < a.robots or a.reps < 1:
-        ap.error(f"--robots {a.robots} (> 5), --total {a.total} (>= robots), --reps {a.reps} "
-                 "(>= 1)")
-    progs = {plan_ab.REFERENCE: plan_ab.program(5, None, a.total, a.horizon, a.setting),
-             "the plan": plan_ab.program(a.robots, fields, a.total, a.horizon, a.setting)}
-    for k in a.every:
-        name = f"tables every {k} step{'s' if k > 1 else ''}" + (" (bound)" if k > 1 else "")
-        with tables_every(k):
-            progs[name] = plan_ab.program(a.robots, fields, a.total, a.horizon, a.setting)
-        print(f"compiled {name}: {progs[name]['compile_s']:.1f} s", flush=True)
-    rows = plan_ab.compare(progs, a.reps, "the plan")
-    plan_ab.report(rows, a.out, dict(horizon_s=a.horizon, total=a.total, reps=a.reps,
-                                     setting=a.setting, every=a.every, plan_fields=fields))
+    names = {k: f"tables every {k} step{'s' if k > 1 else ''}" + (" (bound)" if k > 1 else "")
+             for k in a.every}
+    variants = {"the plan": fields, **{name: fields for name in names.values()}}
+    traced = {name: functools.partial(tables_every, k) for k, name in names.items()}
+    plan_ab.run(ap, a, variants, traced, dict(every=a.every, plan_fields=fields))
 
 
 if __name__ == "__main__":
