@@ -63,6 +63,14 @@ platform's default plan is fixed, so a platform's results do not change.
                 overflow.
     comm_reach  the largest Params.comm_range (m) the robot grid serves (cells at least
                 this wide); a larger range is counted as overflow.
+    xla_options  options for XLA's compiler, as (name, value) pairs: every compiled
+                program of the call is compiled with them (`sim.planned_jit`); they change
+                how XLA builds the program, not the traced program. plan_for sets
+                CPU_XLA_OPTIONS on CPUs where this jaxlib knows them (`cpu_xla_options`):
+                no YNNPACK fusions, with which XLA's CPU backend ran the default 5-robot
+                programs 16-18 % slower on the 2-core CPU, the same bits
+                (docs/performance.md "Session of 2026-12-17 (ninth)"). A user's outer
+                `jit` around `evaluate_fn` compiles with its own options instead.
 
 `plan_for(config, batch, devices)` gives the plan the simulator uses by default; pass
 your own `Plan` (e.g. `plan_for(...).replace(unroll=1)`) to `simulate`, `evaluate`,
@@ -75,6 +83,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import functools
 import math
 from typing import TYPE_CHECKING, Any, Iterator
 
@@ -107,6 +116,10 @@ NEAR_CANDIDATES_CPU = 8
 # objects passing the cheap in-view test (docs/scaling.md); GPUs keep 16 until 24 is timed
 # on one.
 CAMERA_CANDIDATES_CPU = 24
+# XLA compiler options of the CPU plans (Plan.xla_options): an empty list of YNNPACK fusion
+# types turns XLA's YNNPACK fusions off (docs/performance.md "Session of 2026-12-17
+# (ninth)": the same outputs, the 5-robot program faster).
+CPU_XLA_OPTIONS = (("xla_cpu_experimental_ynn_fusion_type", ""),)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,8 +184,15 @@ class Plan:
     comm_reach: float = 0.4
     rng: str = "jax"
     layout: str = "batch_major"
+    xla_options: tuple = ()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.xla_options, tuple) or not all(
+                isinstance(o, tuple) and len(o) == 2 and isinstance(o[0], str)
+                and isinstance(o[1], (str, bool, int, float)) for o in self.xla_options):
+            raise ValueError(f"Plan.xla_options={self.xla_options!r} is not allowed: a tuple "
+                             "of (name, value) pairs, name a str, value a str, bool, int or "
+                             "float (XLA compiler options)")
         if self.layout not in LAYOUTS:
             raise ValueError(f"Plan.layout={self.layout!r} is not allowed: one of {LAYOUTS}")
         if self.rng not in RNGS:
@@ -233,7 +253,23 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
         rng="unrolled" if platform == "cpu" else "jax",
         # the all-pairs step only (the grid path's camera and IR have their own forms)
         layout="batch_minor" if platform == "cpu" and not grid else "batch_major",
+        xla_options=cpu_xla_options() if platform == "cpu" else (),
     )
+
+
+@functools.cache
+def cpu_xla_options() -> tuple:
+    """CPU_XLA_OPTIONS where this process's XLA knows them, else () (an XLA without
+    them refuses the compile, "No such compile option"): probed once, by compiling a
+    one-operation program for the CPU with them."""
+    import jax
+    import numpy as np
+    x = jax.device_put(np.float32(0), jax.devices("cpu")[0])
+    try:
+        jax.jit(lambda v: v + 1).lower(x).compile(compiler_options=dict(CPU_XLA_OPTIONS))
+    except jax.errors.JaxRuntimeError:   # XLA names an unknown option
+        return ()
+    return CPU_XLA_OPTIONS
 
 
 _PORTABLE = Plan()

@@ -269,7 +269,64 @@ def carry_controllers(fresh: SimState, previous: SimState) -> SimState:
     return fresh._replace(**{f: getattr(previous, f) for f in CONTROLLER_FIELDS})
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+class _jit_with_options:
+    """`jax.jit(fun, static_argnums=static)` compiled with the XLA compiler `options`
+    ((name, value) pairs) when called at the top level. Called inside another trace (a
+    user's `jit`, `vmap` or `scan`), the plain jit: JAX takes compiler options at the top
+    level only, so the outer program's own options apply. `.lower(...)` lowers the
+    top-level form; other attributes are the jit's."""
+
+    def __init__(self, fun: Callable, static: tuple = (), options: tuple = ()) -> None:
+        self._plain = jax.jit(fun, static_argnums=static)
+        self._top = jax.jit(fun, static_argnums=static, compiler_options=dict(options)) \
+            if options else self._plain
+
+    def __call__(self, *args):
+        inside = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args))
+        return (self._plain if inside else self._top)(*args)
+
+    def lower(self, *args):
+        return self._top.lower(*args)
+
+    def _cache_size(self) -> int:
+        # the top-level programs (jits of one function and the same options share a cache)
+        return self._top._cache_size()
+
+    def __getattr__(self, name: str):
+        return getattr(self._top, name)
+
+
+class planned_jit:
+    """`jax.jit` of fun(config, plan, *args) with the leading `static` arguments static
+    (config and plan first), each program compiled with its plan's XLA options
+    (`Plan.xla_options`, which change how XLA builds the program, not what is traced):
+    one `_jit_with_options` per set of options. Called, or `.lower(...)`, as the jit
+    would be."""
+
+    def __init__(self, fun: Callable, static: int = 2) -> None:
+        self._fun, self._static, self._jits = fun, tuple(range(static)), {}
+        functools.update_wrapper(self, fun)
+
+    def _jit(self, plan: Plan) -> _jit_with_options:
+        if not isinstance(plan, Plan):
+            raise TypeError(f"plan must be mjxswarm.Plan, got {type(plan).__name__}")
+        jitted = self._jits.get(plan.xla_options)
+        if jitted is None:
+            jitted = self._jits[plan.xla_options] = _jit_with_options(
+                self._fun, self._static, plan.xla_options)
+        return jitted
+
+    def __call__(self, config, plan, *args):
+        return self._jit(plan)(config, plan, *args)
+
+    def lower(self, config, plan, *args):
+        return self._jit(plan).lower(config, plan, *args)
+
+    def _cache_size(self) -> int:
+        return sum(j._cache_size() for j in self._jits.values())
+
+
+@planned_jit
 def _evaluate_chained(config, plan, params, keys):
     """Metrics of K chained runs of each of S settings: params (S,), keys (S, K, 2);
     run k starts with the controllers as run k - 1 ended. Returns (S, K) arrays."""
@@ -292,14 +349,14 @@ def _chained(config, params, keys):
 
 # Chained runs one run at a time (a compiled call per run of every setting), so a caller
 # can report progress between runs; the same results as `_evaluate_chained`.
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@planned_jit
 def _chained_first(config, plan, params, keys):
     with execution.active(plan):
         final = jax.vmap(lambda p, k: final_state(config, p, k))(params, keys)
         return final, jax.vmap(lambda st: metrics.run_metrics(config, st))(final)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@planned_jit
 def _chained_next(config, plan, params, keys, previous):
     with execution.active(plan):
         final = jax.vmap(lambda p, k, prev: run_from(
@@ -322,7 +379,7 @@ def _chained_run_by_run(config, plan, params, keys, on_run=None) -> dict:
     return {name: jnp.stack([o[name] for o in out], axis=1) for name in first}
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@planned_jit
 def _rollout(config, plan, params, key):
     # the metrics in the same program: computed outside it, each of their operations
     # would be a program of its own (about 50 compiles for a cold process)
@@ -448,25 +505,25 @@ def _planned_metrics(config, plan, params, keys):
         return _metrics_of(config, params, keys)
 
 
-_evaluate_planned = jax.jit(_planned_metrics, static_argnums=(0, 1))
+_evaluate_planned = planned_jit(_planned_metrics)
 
 
 # The same episodes cut into segments of the episode loop, one compiled call each, so a
 # caller can report progress inside a long call: reset, then each segment's steps, then
 # the metrics of the final state.
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@planned_jit
 def _reset_planned(config, plan, params, keys):
     with execution.active(plan):
         return jax.vmap(lambda p, k: reset(config, p, k))(params, keys)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+@functools.partial(planned_jit, static=3)
 def _advance_planned(config, plan, length, params, state):
     with execution.active(plan):
         return jax.vmap(lambda p, st: run_from(config, p, st, length=length))(params, state)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@planned_jit
 def _final_metrics_planned(config, plan, state):
     with execution.active(plan):
         return jax.vmap(lambda st: metrics.run_metrics(config, st))(state)
@@ -558,11 +615,15 @@ def evaluate_fn(config: Config, plan: Plan | None = None, *, batch: int = 1,
     out)` gives those columns, as `evaluate` returns them. plan: the execution plan
     (default `plan_for(config, batch, devices)`, resolved now, not inside the trace: pass
     the per-call batch for the fastest form on GPUs). Same results as `evaluate` for the
-    same params and keys."""
+    same params and keys. Called at the top level (or `.lower(...)`) it compiles with the
+    plan's XLA options (`Plan.xla_options`); inside a user's `jit` the outer program's
+    options apply (pass `compiler_options=dict(plan.xla_options)` to that `jit` for the
+    same build)."""
     if not isinstance(config, Config):
         raise TypeError(f"config must be mjxswarm.Config, got {type(config).__name__}")
     plan = plan_for(config, batch, devices) if plan is None else plan
-    return jax.jit(functools.partial(_planned_metrics, config, plan))
+    return _jit_with_options(functools.partial(_planned_metrics, config, plan),
+                             options=plan.xla_options)
 
 
 def rollouts(config: Config, params: Params, keys: jax.Array,

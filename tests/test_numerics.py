@@ -27,7 +27,8 @@ def test_default_plans_follow_platform_devices_and_per_device_batch():
     assert CPU_FORM == Plan(reductions="native", materialise=True, camera="xla", unroll=1,
                             rng="unrolled", layout="batch_minor",
                             camera_candidates=execution.CAMERA_CANDIDATES_CPU,
-                            near_candidates=execution.NEAR_CANDIDATES_CPU)
+                            near_candidates=execution.NEAR_CANDIDATES_CPU,
+                            xla_options=execution.CPU_XLA_OPTIONS)
     assert GPU_FORM == Plan(reductions="chains", materialise=False, camera="xla", unroll=1)
     big = plan_for(c, 65536, 1, "gpu")
     assert (big.camera, big.unroll) == ("kernel", 4)
@@ -51,6 +52,45 @@ def test_plans_are_validated_where_they_are_built():
         Plan(camera="pallas")
     with pytest.raises(ValueError, match="Plan.mjx"):
         Plan(mjx="newton")
+    with pytest.raises(ValueError, match="Plan.xla_options"):
+        Plan(xla_options={"xla_cpu_experimental_ynn_fusion_type": ""})
+    with pytest.raises(ValueError, match="Plan.xla_options"):
+        Plan(xla_options=(("a", None),))
+
+
+def test_the_cpu_plans_xla_options_reach_the_compiler_and_keep_the_results():
+    """Plan.xla_options: every program of the call is compiled with them (an option XLA
+    does not know is refused by the compiler, so they reach it), the CPU plan's change
+    no output bit (the 18 settings' fixed-seed table, tests/test_guard.py, runs under
+    them too), and an XLA without them gets a plan without them."""
+    config = mx.Config(n_robots=3, n_events=4, horizon_s=2.0)
+    params = mx.Params.stack([presets.get("fig9a").params, presets.get("fig5b").params])
+    plan = plan_for(config, 2)
+    assert plan.xla_options == execution.CPU_XLA_OPTIONS    # this jaxlib knows them
+    ours = mx.simulate(config, params, runs=2, seed=4, plan=plan)
+    without = mx.simulate(config, params, runs=2, seed=4, plan=plan.replace(xla_options=()))
+    for col in ours.columns:
+        assert (ours[col].to_numpy() == without[col].to_numpy()).all(), col
+    assert {(), execution.CPU_XLA_OPTIONS} <= set(mx.sim._evaluate_planned._jits)
+    bogus = plan.replace(xla_options=(("xla_cpu_no_such_option_here", "1"),))
+    with pytest.raises(jax.errors.JaxRuntimeError, match="xla_cpu_no_such_option_here"):
+        mx.simulate(config, params, runs=2, seed=4, plan=bogus)
+    fn = mx.evaluate_fn(config, bogus, batch=2)
+    keys = jax.random.split(jax.random.key(0), 2)
+    with pytest.raises(jax.errors.JaxRuntimeError, match="xla_cpu_no_such_option_here"):
+        fn(params, jax.random.key_data(keys))
+
+
+def test_an_xla_without_the_cpu_options_gets_plans_without_them(monkeypatch):
+    monkeypatch.setattr(execution, "CPU_XLA_OPTIONS", (("xla_cpu_no_such_option_here", ""),))
+    execution.cpu_xla_options.cache_clear()
+    try:
+        assert execution.cpu_xla_options() == ()
+        assert plan_for(mx.Config(), 8, platform="cpu").xla_options == ()
+    finally:
+        monkeypatch.undo()
+        execution.cpu_xla_options.cache_clear()
+    assert plan_for(mx.Config(), 8, platform="cpu").xla_options == execution.CPU_XLA_OPTIONS
 
 
 def test_chains_equal_reductions():
