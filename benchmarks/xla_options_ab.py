@@ -2,11 +2,12 @@
 the programs timed in turn (separate processes on the 2-core CPU swing 30 %).
 
     python benchmarks/xla_options_ab.py [--total 1000] [--horizon 6.4] [--reps 7]
-           [--host-devices N] [--out FILE.json]
+           [--host-devices N] [--mjx BATCH] [--out FILE.json]
 
 Programs: the paper's 5-robot config (the default plan: all pairs, exact camera),
 `Config.reference()`, and 500 robots at issue 17's density (the grid; bench_scaling.py's
-config), each with batch = total // robots (sharded over --host-devices XLA host devices,
+config), and with --mjx the paper's config on the MJX backend, each with batch = total //
+robots (MJX: --mjx; sharded over --host-devices XLA host devices,
 as the command lines run), fig9a; each compiled with the plan's options and with
 `xla_options=()`. Prints each program's best of --reps calls (robot-steps/s), the speed
 with the options over the speed without, and whether both give the same outputs bit for
@@ -34,11 +35,14 @@ def main(argv=None) -> None:
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--host-devices", type=int, default=1,
                     help="XLA host devices the batch is sharded over (set before jax starts)")
+    ap.add_argument("--mjx", type=int, default=0, metavar="BATCH",
+                    help="also the paper's config on the MJX backend, this many arenas "
+                         "(needs mujoco-mjx)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     a = ap.parse_args(argv)
-    if a.total < 500 or a.reps < 1 or not a.horizon > 0 or a.host_devices < 1:
+    if a.total < 500 or a.reps < 1 or not a.horizon > 0 or a.host_devices < 1 or a.mjx < 0:
         ap.error(f"--total {a.total} (>= 500), --reps {a.reps} (>= 1), --horizon {a.horizon} "
-                 f"(> 0), --host-devices {a.host_devices} (>= 1)")
+                 f"(> 0), --host-devices {a.host_devices} (>= 1), --mjx {a.mjx} (>= 0)")
     if a.host_devices > 1:
         from mjxswarm import host
         if host.show_as(a.host_devices) is None and host.FLAG not in os.environ.get("XLA_FLAGS", ""):
@@ -53,9 +57,11 @@ def main(argv=None) -> None:
     configs = {"5 robots": mx.Config(horizon_s=a.horizon),
                "reference": mx.Config.reference(horizon_s=a.horizon),
                "500 robots, grid": config_for(500, 1.0, a.horizon)}
+    if a.mjx:
+        configs["5 robots, MJX"] = mx.Config(backend="mjx", horizon_s=a.horizon)
     progs = {}
     for name, cfg in configs.items():
-        batch = max(a.host_devices, a.total // cfg.n_robots)
+        batch = max(a.host_devices, a.mjx if cfg.backend == "mjx" else a.total // cfg.n_robots)
         params = mx.Params.stack([presets.get("fig9a").params] * batch)
         keys = sim._run_keys(0, np.zeros(batch, np.uint32), np.arange(batch, dtype=np.uint32))
         params, keys = sim._place(params, keys, a.host_devices)

@@ -281,11 +281,11 @@ class _jit_with_options:
         self._top = jax.jit(fun, static_argnums=static, compiler_options=dict(options)) \
             if options else self._plain
 
-    def __call__(self, *args):
+    def __call__(self, *args: Any) -> Any:
         inside = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args))
         return (self._plain if inside else self._top)(*args)
 
-    def lower(self, *args):
+    def lower(self, *args: Any) -> Any:
         return self._top.lower(*args)
 
     def _cache_size(self) -> int:
@@ -316,10 +316,10 @@ class planned_jit:
                 self._fun, self._static, plan.xla_options)
         return jitted
 
-    def __call__(self, config, plan, *args):
+    def __call__(self, config: Config, plan: Plan, *args: Any) -> Any:
         return self._jit(plan)(config, plan, *args)
 
-    def lower(self, config, plan, *args):
+    def lower(self, config: Config, plan: Plan, *args: Any) -> Any:
         return self._jit(plan).lower(config, plan, *args)
 
     def _cache_size(self) -> int:
