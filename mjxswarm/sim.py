@@ -292,7 +292,9 @@ class _jit_with_options:
         # the top-level programs (jits of one function and the same options share a cache)
         return self._top._cache_size()
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:
+        if name in ("_top", "_plain"):    # not yet set (a half-built or copied object)
+            raise AttributeError(name)
         return getattr(self._top, name)
 
 
