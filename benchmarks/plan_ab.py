@@ -108,8 +108,13 @@ def report(rows: list[dict], out: str | None, meta: dict) -> None:
               f"| {r['overflow']:.1f} |" if grid else
               f"| {r['program']} | {r['robots']} | {r['batch']} | {r['robot_steps_per_s']:.3e} "
               f"| 1.000 | - | - | 0 |")
-    if not out:
-        return
+    if out:
+        write(out, rows, meta)
+
+
+def write(out: str, rows: list[dict], meta: dict) -> None:
+    """Write {meta, rows} to `out` atomically, meta with the date, git revision, machine,
+    jax version, backend and load average added."""
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()

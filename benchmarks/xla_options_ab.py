@@ -16,11 +16,8 @@ bit.
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import math
 import os
-import subprocess
 import sys
 import time
 
@@ -52,6 +49,7 @@ def main(argv=None) -> None:
     import numpy as np
     import mjxswarm as mx
     from mjxswarm import presets, sim
+    import plan_ab
     from bench_scaling import config_for
 
     configs = {"5 robots": mx.Config(horizon_s=a.horizon),
@@ -100,18 +98,8 @@ def main(argv=None) -> None:
         print(f"| {name} | {progs[on]['batch']} | {r_on:.3e} | {r_off:.3e} | "
               f"{r_on / r_off:.3f} | {'yes' if same else 'NO'} |")
     if a.out:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
-        meta = dict(date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                    git=rev, cpus=os.cpu_count(), jax=jax.__version__,
-                    backend=jax.default_backend(), load=os.getloadavg()[0],
-                    host_devices=a.host_devices, total=a.total, horizon_s=a.horizon,
-                    reps=a.reps, setting="fig9a")
-        tmp = a.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(dict(meta=meta, rows=rows), f, indent=1)
-        os.replace(tmp, a.out)
-
+        plan_ab.write(a.out, rows, dict(host_devices=a.host_devices, total=a.total,
+                                        horizon_s=a.horizon, reps=a.reps, setting="fig9a"))
 
 if __name__ == "__main__":
     main()

@@ -282,6 +282,8 @@ class _jit_with_options:
             if options else self._plain
 
     def __call__(self, *args: Any) -> Any:
+        if self._top is self._plain:     # no options (GPU plans): nothing to choose
+            return self._top(*args)
         inside = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args))
         return (self._plain if inside else self._top)(*args)
 
