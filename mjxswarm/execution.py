@@ -295,24 +295,44 @@ def current() -> Plan:
     return _ACTIVE.get()
 
 
-# Rough arena-steps per second per device of the planar backend (docs/performance.md),
-# only to judge whether one call runs long enough to report progress inside it.
+# Rough arena-steps per second per device of the planar backend's paper-size arena (5
+# robots; docs/performance.md), only to judge whether one call runs long enough to report
+# progress inside it; on the low side, so that a call reports too often rather than sits
+# silent.
 _RATE_ESTIMATE = {"cpu": 1e5}
 _RATE_ESTIMATE_ACCEL = 1e8
+# The grid's robot-steps per second as a share of the 5-robot figure (docs/performance.md,
+# "Swarm size": about 0.3 on the 2-core CPU, 0.2 on one H200), on the low side.
+_GRID_SHARE = {"cpu": 0.25}
+_GRID_SHARE_ACCEL = 0.15
+
+
+def _arena_rate(config: Config, platform: str, devices: int) -> float:
+    """Rough arena-steps per second of one call (the estimate above), scaled to the
+    config's robots per arena: per robot, the all-pairs step costs about n / 5 times the
+    5-robot one (the camera and IR look at every robot), the grid a constant share."""
+    rate = _RATE_ESTIMATE.get(platform, _RATE_ESTIMATE_ACCEL) * max(1, devices)
+    n = config.n_robots
+    if n > 5:
+        per_robot = (_GRID_SHARE.get(platform, _GRID_SHARE_ACCEL)
+                     if n >= GRID_MIN_ROBOTS else 5.0 / n)
+        rate *= per_robot * 5.0 / n
+    if config.backend == "mjx":
+        rate /= 50.0   # contacts and a constraint solver per substep
+    return rate
 
 
 def segments_for(config: Config, batch: int, devices: int = 1, platform: str | None = None,
                  *, every_s: float = 2.0, min_s: float = 5.0, most: int = 32) -> int:
     """How many segments to cut one call's episode loop into, so that a caller can report
     progress inside a long call (one segment per about `every_s` seconds of expected
-    work, 1 when the call should take under `min_s` seconds, at most `most`). A host
+    work, 1 when the call should take under `min_s` seconds, at most `most`), the
+    expected work from a rough rate for the config's robots per arena and backend. A host
     decision made before tracing; the results do not depend on it."""
     if platform is None:
         import jax
         platform = jax.local_devices()[0].platform
-    rate = _RATE_ESTIMATE.get(platform, _RATE_ESTIMATE_ACCEL) * max(1, devices)
-    if config.backend == "mjx":
-        rate /= 50.0   # contacts and a constraint solver per substep
+    rate = _arena_rate(config, platform, devices)
     expected_s = batch * config.n_steps / rate
     if expected_s < min_s:
         return 1

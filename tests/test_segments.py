@@ -33,6 +33,23 @@ def test_segments_only_for_calls_long_enough_to_sit_silent():
     assert 2 <= long <= 32
 
 
+def test_segments_follow_the_robots_per_arena():
+    """A call of a few large arenas is as long as one of many paper-size arenas: it too
+    reports progress inside, on either path (all pairs at 20 robots, the grid at 500)."""
+    paper = mx.Config(horizon_s=60.0)
+    assert execution.segments_for(paper, 4, platform="cpu") == 1
+    assert execution.segments_for(paper, 64, platform="cpu") == 1
+    for n, batch in ((20, 64), (500, 4)):
+        big = mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * (n / 5) ** 0.5,
+                        camera_range=1.0, horizon_s=60.0)
+        assert 2 <= execution.segments_for(big, batch, platform="cpu") <= 32, n
+    # the more robots per arena, the longer the same batch takes: never fewer segments
+    counts = [execution.segments_for(
+        mx.Config(n_robots=n, n_events=2 * n, arena_size=1.6 * (n / 5) ** 0.5, horizon_s=600.0),
+        64, platform="gpu") for n in (5, 50, 500, 2000)]
+    assert counts == sorted(counts) and counts[-1] > 1, counts
+
+
 SMALL = dict(n_robots=3, n_events=4, horizon_s=2.56)   # 40 steps: 4 segments of 10
 
 
