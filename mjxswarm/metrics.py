@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .config import Config
 from .numerics import int_sum, pairwise_sum
@@ -103,7 +104,11 @@ def run_metrics(config: Config, state: SimState) -> dict:
     the table's robot_tasks_<i> and robot_tasks_<i>_<colour>.
     """
     n = state.completed
-    minutes = state.t * config.dt / 60.0
+    # N / T as N times (60 / dt) / t: a constant over the steps, one division. XLA turns a
+    # division by a constant into a product with its reciprocal (other bits), and the
+    # whole-episode program knows t where a segmented one does not; a constant divided by
+    # t is the same correctly rounded quotient either way.
+    per_minute = np.float32(60.0 / config.dt) / state.t.astype(jnp.float32)
     distance = pairwise_sum(state.distance, axis=-1)   # same bits for any batch
     d_per_n = distance / jnp.maximum(n, 1)
     steps = jnp.sum(state.state_steps, axis=-2)                      # (..., 3)
@@ -111,7 +116,7 @@ def run_metrics(config: Config, state: SimState) -> dict:
     per_robot = int_sum(state.tasks, axis=-1)                        # (..., R)
     out = {
         "tasks": n,
-        "tasks_per_min": n / minutes,
+        "tasks_per_min": n.astype(jnp.float32) * per_minute,
         "distance_m": distance,
         "distance_per_task": d_per_n,
         "one_minus_d_per_n": 1.0 - d_per_n,

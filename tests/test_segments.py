@@ -73,3 +73,26 @@ def test_progress_without_segments_is_one_update_per_call():
     mx.simulate(mx.Config(**SMALL), ["fig5b", "fig9a"], runs=6, batch=6, progress=seen.append,
                 segments=1)
     assert seen == [6, 6]
+
+
+def test_tasks_per_min_has_the_same_bits_whether_the_program_knows_t():
+    """The whole-episode program knows the final step count t at compile time, a
+    segmented one reads it from the state: N / T must not depend on which (a division by
+    a constant is compiled as a product with its reciprocal). Both equal N * ((60 / dt) /
+    t) in float32, computed on the host."""
+    import jax
+    import jax.numpy as jnp
+    from mjxswarm import metrics
+    config = mx.Config(horizon_s=180.0)
+    state = mx.reset(config, mx.Params(), mx.run_key(0, 0, 0))
+    n = jnp.arange(0, 6000, dtype=state.completed.dtype)
+
+    def of(completed, t):
+        return metrics.run_metrics(config, state._replace(completed=completed, t=t))["tasks_per_min"]
+    for steps in (config.n_steps, 469, 40):
+        t = jnp.asarray(steps, state.t.dtype)
+        known = jax.jit(jax.vmap(lambda c: of(c, t)))(n)              # t a constant
+        read = jax.jit(jax.vmap(of, in_axes=(0, None)))(n, t)         # t an argument
+        host = np.asarray(n, np.float32) * (np.float32(60.0 / config.dt) / np.float32(steps))
+        assert np.array_equal(np.asarray(known), host), steps
+        assert np.array_equal(np.asarray(read), host), steps
