@@ -725,7 +725,7 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     check_rows(config, n)
     size = n if batch is None else int(batch)
     if batch is None and n:
-        size = min(n, _calls_fit(config, _n_devices(devices)))
+        size = min(n, _calls_fit(config, _n_devices(devices), plan))
     flat = params[setting]
     # on the host: the calls below take rows of it (numpy indexing: no program per call)
     keys = np.asarray(_run_keys(seed, np.asarray(ids[setting], np.uint32),
@@ -797,11 +797,12 @@ def _chained_rows(config, params, setting, run, ids, seed, plan=None, progress=N
     return metrics.columns(config, {m: np.asarray(v)[row, run] for m, v in out.items()})
 
 
-def _calls_fit(config: Config, n_dev: int) -> int:
+def _calls_fit(config: Config, n_dev: int, plan: Plan | None = None) -> int:
     """Most runs per call within the device memory budget (the sweep's, see
-    `budget.memory_budget`), a multiple of n_dev; ValueError when not even one arena per
-    device fits. Results do not depend on how runs are split into calls."""
-    per_arena = per_arena_bytes(config)
+    `budget.memory_budget`; per arena for the plan's neighbour path), a multiple of n_dev;
+    ValueError when not even one arena per device fits. Results do not depend on how runs
+    are split into calls."""
+    per_arena = per_arena_bytes(config, None if plan is None else plan.neighbours)
     budget = memory_budget(jax.local_devices()[0].platform, devices=n_dev)
     if per_arena > budget:
         raise ValueError(

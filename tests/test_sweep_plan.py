@@ -3,7 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mjxswarm import sweep
+import pytest
+
+import mjxswarm as mx
+from mjxswarm import sim, sweep
 
 SWEEPS = Path(__file__).resolve().parent.parent / "sweeps"
 
@@ -43,3 +46,34 @@ def test_forced_cpu_devices_share_the_hosts_memory_budget():
     assert four * arena <= 4 * 2**30 and four <= one + 3    # one + 3: rounding to 4 devices
     # an explicit budget stays per device, as --memory-gib says
     assert sweep.memory_budget("cpu", 2.0, 4) == 2 * 2**30
+
+
+def _swarm(n: int):
+    return sweep.load(SWEEPS / "paper.toml").config.replace(
+        n_robots=n, n_events=2 * n, arena_size=1.6 * (n / 5) ** 0.5, camera_range=1.0)
+
+
+def test_memory_per_arena_follows_the_neighbour_path():
+    """On the neighbour grid a robot's camera looks at a bounded set of objects, so the
+    estimate grows as n, not n (n + m) (which held 500-robot sweeps to one arena per CPU
+    device, and refused them on two); still at least the compiled program's memory."""
+    grid = [sweep.per_arena_bytes(_swarm(n)) for n in (50, 500, 2000)]
+    assert 8 < grid[1] / grid[0] < 12 and 3 < grid[2] / grid[1] < 5, grid
+    pairs = [sweep.per_arena_bytes(_swarm(n), "all_pairs") for n in (50, 500)]
+    assert pairs[1] / pairs[0] > 50 and pairs[0] > grid[0]
+    assert sweep.per_arena_bytes(mx.Config()) == sweep.per_arena_bytes(mx.Config(), "all_pairs")
+    # a 500-robot sweep on two forced CPU devices, 2000 robots on half an H100's memory
+    assert sweep.auto_chunk_size(400, 2, "cpu", grid[1], sweep.memory_budget("cpu", None, 2)) >= 32
+    assert sweep.auto_chunk_size(400, 1, "gpu", grid[2], 39 * 2**30) >= 64
+    with pytest.raises(ValueError, match="neighbours='cells'"):
+        sweep.per_arena_bytes(_swarm(50), "cells")
+
+
+def test_memory_estimate_covers_the_compiled_grid_program():
+    config = _swarm(50).replace(horizon_s=0.128)
+    m = sim.compile_evaluate(config, 2, devices=1)
+    if m is None:
+        pytest.skip("this backend reports no memory analysis")
+    used = (m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes) / 2
+    est = sweep.per_arena_bytes(config)
+    assert used < est < 80 * used, (used, est)     # conservative, but not by orders
