@@ -533,13 +533,13 @@ def _final_metrics_planned(config, plan, state):
         return jax.vmap(lambda st: metrics.run_metrics(config, st))(state)
 
 
-def _segmented_metrics(config, plan, params, keys, lengths, on_segment=None):
+def _segmented_metrics(config, plan, params, keys, lengths, on_segment=None, n_dev=1):
     """`_evaluate_planned`'s metrics through one call per segment of `lengths` steps;
     on_segment(steps done, steps in all) after each."""
-    state = _reset_planned(config, plan, params, keys)
+    state = _state_placed(_reset_planned(config, plan, params, keys), n_dev)
     done = 0
     for length in lengths:
-        state = _advance_planned(config, plan, length, params, state)
+        state = _state_placed(_advance_planned(config, plan, length, params, state), n_dev)
         done += length
         if on_segment is not None:
             jax.block_until_ready(state.pose)
@@ -552,6 +552,20 @@ def _batch_sharding(n_devices: int):
     # which this process cannot address
     mesh = jax.sharding.Mesh(np.array(jax.local_devices()[:n_devices]), ("batch",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def _state_placed(state, n_dev: int, abstract: bool = False):
+    """The batched state (or its shapes, `abstract`) with its batch axis over n_dev
+    devices as `_place` lays out params and keys. A call's outputs come with the sharding
+    XLA chose, which the jit cache tells apart from `_batch_sharding`'s: without this each
+    segment's program would be compiled again at its first and second call."""
+    if n_dev <= 1:
+        return state
+    sharding = _batch_sharding(n_dev)
+    if abstract:
+        return jax.tree_util.tree_map(
+            lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=sharding), state)
+    return jax.device_put(state, sharding)
 
 
 def _n_devices(devices: int | None) -> int:
@@ -605,7 +619,7 @@ def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | Non
     if len(lengths) == 1:
         out = _evaluate_planned(config, plan, params, keys)
     else:
-        out = _segmented_metrics(config, plan, params, keys, lengths, on_segment)
+        out = _segmented_metrics(config, plan, params, keys, lengths, on_segment, n_dev)
     return metrics.columns(config, {k: np.asarray(v)[:b] for k, v in out.items()})
 
 
@@ -668,7 +682,8 @@ def compile_evaluate(config: Config, batch: int, devices: int | None = None,
     if len(lengths) == 1:
         compiled = _evaluate_planned.lower(config, plan, params, keys).compile()
     else:
-        state = jax.eval_shape(lambda p, k: _reset_planned(config, plan, p, k), params, keys)
+        state = _state_placed(jax.eval_shape(lambda p, k: _reset_planned(config, plan, p, k),
+                                             params, keys), n_dev, abstract=True)
         _reset_planned.lower(config, plan, params, keys).compile()
         _final_metrics_planned.lower(config, plan, state).compile()
         for length in sorted(set(lengths), reverse=True):

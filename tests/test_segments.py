@@ -96,3 +96,38 @@ def test_tasks_per_min_has_the_same_bits_whether_the_program_knows_t():
         host = np.asarray(n, np.float32) * (np.float32(60.0 / config.dt) / np.float32(steps))
         assert np.array_equal(np.asarray(known), host), steps
         assert np.array_equal(np.asarray(read), host), steps
+
+
+_NO_RECOMPILE = """
+import jax, numpy as np
+import mjxswarm as mx
+from mjxswarm import sim
+seen = []
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, duration, **kw: seen.append(kw.get("fun_name"))
+    if event.endswith("jaxpr_to_mlir_module_duration") else None)
+config = mx.Config(n_robots=3, n_events=4, horizon_s=2.56)
+sim.compile_evaluate(config, 4, devices=2, segments=4)
+before = len(seen)
+params = mx.Params.stack([mx.Params()] * 4)
+keys = sim._run_keys(0, np.zeros(4, np.uint32), np.arange(4, dtype=np.uint32))
+parts = []
+sim.evaluate(config, params, keys, devices=2, segments=4, on_segment=lambda d, n: parts.append(d))
+print(parts, seen[before:])
+"""
+
+
+def test_segmented_calls_over_two_devices_use_the_programs_compiled_ahead():
+    """The sweep compiles a chunk's programs before its progress bar starts
+    (`compile_evaluate`); over several devices the segments' calls must not compile them
+    again (each call's state came with XLA's sharding, and the 500-robot sweep compiled
+    its 10-s segment program twice more inside its first chunk)."""
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2 "
+           + os.environ.get("MJXSWARM_TEST_XLA_FLAGS", "")}
+    r = subprocess.run([sys.executable, "-c", _NO_RECOMPILE], env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "[10, 20, 30, 40] []", r.stdout
