@@ -301,10 +301,11 @@ def current() -> Plan:
 # silent.
 _RATE_ESTIMATE = {"cpu": 1e5}
 _RATE_ESTIMATE_ACCEL = 1e8
-# The grid's robot-steps per second as a share of the 5-robot figure (docs/performance.md,
-# "Swarm size": about 0.3 on the 2-core CPU, 0.2 on one H200), on the low side.
-_GRID_SHARE = {"cpu": 0.25}
-_GRID_SHARE_ACCEL = 0.15
+# The grid's robot-steps per second as a share of the estimate above, on the low side: the
+# measured share of the measured 5-robot figure (docs/performance.md, "Swarm size"), times
+# how far that figure is above the estimate (docs/sweeps.md, "Progress inside a chunk").
+_GRID_SHARE = {"cpu": 0.4}
+_GRID_SHARE_ACCEL = 0.4
 
 
 def _arena_rate(config: Config, platform: str, devices: int) -> float:
