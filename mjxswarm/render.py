@@ -152,6 +152,14 @@ def camera_labels(config: Config, state: SimState, robot: int) -> np.ndarray:
 _EVENT_RGB = ((220, 30, 30), (30, 170, 40), (40, 70, 230))
 _FSM_RGB = ((150, 150, 150), (245, 150, 20), (150, 60, 200))   # S1 search, S2 go, S3 process
 _FSM_NAMES = ("S1 search", "S2 go to task", "S3 process")
+MIN_ROBOT_PX, MIN_EVENT_PX = 3.0, 1.5    # drawn radii in a large arena (pixels)
+
+
+def video_size(config: Config, base: int = 320, most: int = 640) -> int:
+    """Image width (pixels) for an animation of `config`'s arena: `base` for the paper's
+    1.6 m, growing with the square root of the arena side up to `most` (a 16 m arena of
+    500 robots: 640), so that large swarms keep some detail in files of moderate size."""
+    return int(min(most, max(base, round(base * math.sqrt(config.arena_size / 1.6)))))
 
 
 def _frames(config: Config, traj, size: int, every: int, fov_length: float):
@@ -169,7 +177,13 @@ def _frames(config: Config, traj, size: int, every: int, fov_length: float):
     def px(x, y):  # arena metres -> image pixels (y up)
         return (x + half) * scale, (half - y) * scale + legend
 
-    r_rob, r_ev = config.robot_radius * scale, config.event_radius * scale
+    # in a large arena robots and events are drawn larger than to scale (at least
+    # MIN_ROBOT_PX and MIN_EVENT_PX), so that every robot's state colour stays visible; the
+    # view rays and heading ticks only where robots are drawn to scale
+    true_size = config.robot_radius * scale >= MIN_ROBOT_PX
+    r_rob = max(config.robot_radius * scale, MIN_ROBOT_PX)
+    r_ev = max(config.event_radius * scale, MIN_EVENT_PX)
+    ring_width = 2 if r_rob >= 5 else 1
     fov = config.camera_fov / 2
     for t in range(0, pose.shape[0], every):
         img = Image.new("RGB", (size, size + legend), (245, 245, 240))
@@ -181,14 +195,16 @@ def _frames(config: Config, traj, size: int, every: int, fov_length: float):
         for i, (x, y, h) in enumerate(pose[t]):
             cx, cy = px(x, y)
             s = int(fsm[t, i])
-            # field of view: a wedge whose edges are the camera's outer rays
-            for a in (h + fov, h - fov):
-                d.line([cx, cy, cx + fov_length * scale * math.cos(a),
-                        cy - fov_length * scale * math.sin(a)], fill=(190, 190, 210), width=1)
+            if true_size:   # field of view: a wedge whose edges are the camera's outer rays
+                for a in (h + fov, h - fov):
+                    d.line([cx, cy, cx + fov_length * scale * math.cos(a),
+                            cy - fov_length * scale * math.sin(a)], fill=(190, 190, 210), width=1)
             ring = _EVENT_RGB[int(chosen[t, i])] if chosen[t, i] >= 0 else (40, 40, 40)
             d.ellipse([cx - r_rob, cy - r_rob, cx + r_rob, cy + r_rob], fill=_FSM_RGB[s],
-                      outline=ring, width=2)
-            d.line([cx, cy, cx + r_rob * math.cos(h), cy - r_rob * math.sin(h)], fill=(0, 0, 0), width=2)
+                      outline=ring, width=ring_width)
+            if true_size:
+                d.line([cx, cy, cx + r_rob * math.cos(h), cy - r_rob * math.sin(h)],
+                       fill=(0, 0, 0), width=2)
         d.text((3, 2), f"t {(t + 1) * config.dt:6.1f} s  tasks {int(done[t])}", fill=(0, 0, 0))
         widths = [11 + d.textlength(name) + 7 for name in _FSM_NAMES]   # legend, right-aligned
         x = size - sum(widths) - 2
@@ -207,8 +223,11 @@ def episode_video(config: Config, trajectory: Rollout | StepInfo, path: str | Pa
     (fields with a leading (T,) step axis). Robots are discs coloured by FSM state
     (grey S1, orange S2, purple S3) with a ring in the colour of the chosen task, a black
     heading tick and the camera's field of view (two rays `fov_length` m long); events
-    are discs in their colours. `every`: draw every k-th step (default: about 300 frames).
-    path ending .gif: Pillow; .mp4: ffmpeg on PATH (H.264).
+    are discs in their colours. Where a robot would be drawn smaller than `MIN_ROBOT_PX`
+    (a large arena at this `size`, e.g. 500 robots in 16 m), robots and events are drawn
+    at least `MIN_ROBOT_PX` and `MIN_EVENT_PX` in radius, without the rays and ticks, so
+    that each robot's state still shows. `every`: draw every k-th step (default: about
+    300 frames). path ending .gif: Pillow; .mp4: ffmpeg on PATH (H.264).
     """
     traj = getattr(trajectory, "trajectory", trajectory)
     n = np.shape(traj.pose)[0] if np.ndim(traj.pose) == 3 else 0

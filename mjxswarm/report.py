@@ -209,7 +209,8 @@ def episode(folder: str | Path, seconds: float = 30.0) -> Path:
     _, params, setting = _episode_setting(res)
     seed = int(res.runs["seed"].iloc[0])
     return render.episode_gif(res.config, params, run_key(seed, setting, 0),
-                              folder / "episode.gif", seconds=seconds, size=320)
+                              folder / "episode.gif", seconds=seconds,
+                              size=render.video_size(res.config))
 
 
 def write(folder: str | Path, gif: bool = True) -> Path:

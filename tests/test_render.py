@@ -183,3 +183,32 @@ def test_top_view_and_camera_of_a_large_swarm(gl):
     for colour in range(c.n_colours):      # ~330 events of each colour, about a pixel each
         assert np.sum(labels == colour) > 100, f"colour {colour}: {np.sum(labels == colour)} px"
     assert render.camera_image(c, state, n - 1).shape == (c.camera_height, c.camera_width, 3)
+
+
+def test_episode_video_of_a_large_swarm_shows_every_robots_state(tmp_path):
+    """Issue 17: in a 16 m arena of 500 robots a robot is under a pixel to scale; the
+    animation draws it at least MIN_ROBOT_PX in radius, so that the robots in S2 (orange)
+    and S3 (purple) show as such; the report draws such an arena larger."""
+    import math
+    from PIL import Image
+    n, steps = 500, 2
+    c = Config(n_robots=n, n_events=2 * n, arena_size=1.6 * math.sqrt(n / 5), camera_range=1.0)
+    rng = np.random.default_rng(1)
+    half = c.arena_size / 2 - 0.1
+    xy = np.stack(np.meshgrid(np.linspace(-half, half, 25), np.linspace(-half, half, 20)), -1)
+    pose = np.concatenate([xy.reshape(n, 2), rng.uniform(-3, 3, (n, 1))], -1)
+    fsm = np.arange(n) % 3                                # a third of them in each state
+    traj = SimpleNamespace(
+        pose=np.repeat(pose[None], steps, 0).astype(np.float32),
+        fsm=np.repeat(fsm[None], steps, 0).astype(np.int32),
+        chosen=np.repeat(np.where(fsm == 0, -1, fsm % 3)[None], steps, 0).astype(np.int32),
+        events_xy=np.repeat(rng.uniform(-half, half, (1, 2 * n, 2)), steps, 0).astype(np.float32),
+        events_colour=np.repeat(rng.integers(0, 3, (1, 2 * n)), steps, 0).astype(np.int32),
+        completed=np.zeros(steps, np.int32))
+    path = render.episode_video(c, traj, tmp_path / "swarm.gif", size=320, every=1)
+    with Image.open(path) as im:
+        frame = np.asarray(im.convert("RGB")).astype(int)
+    for name, rgb in (("S2", (245, 150, 20)), ("S3", (150, 60, 200))):
+        px = np.sum(np.abs(frame - np.array(rgb)).sum(-1) < 40)
+        assert px > 3 * n / 3, f"{name}: {px} pixels for {n // 3} robots"
+    assert render.video_size(c) == 640 and render.video_size(Config()) == 320
