@@ -104,7 +104,7 @@ def run_metrics(config: Config, state: SimState) -> dict:
     the table's robot_tasks_<i> and robot_tasks_<i>_<colour>.
     """
     n = state.completed
-    # N / T as N times (60 / dt) / t: a constant over the steps, one division. XLA turns a
+    # N / T as N times (60 / dt) / t, with 60 / dt a host constant: one division. XLA turns a
     # division by a constant into a product with its reciprocal (other bits), and the
     # whole-episode program knows t where a segmented one does not; a constant divided by
     # t is the same correctly rounded quotient either way.

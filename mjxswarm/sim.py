@@ -535,7 +535,8 @@ def _final_metrics_planned(config, plan, state):
 
 def _segmented_metrics(config, plan, params, keys, lengths, on_segment=None, n_dev=1):
     """`_evaluate_planned`'s metrics through one call per segment of `lengths` steps;
-    on_segment(steps done, steps in all) after each."""
+    on_segment(steps done, steps in all) after each; n_dev: the devices the batch is
+    placed on (`_place`), which the state between segments keeps."""
     state = _state_placed(_reset_planned(config, plan, params, keys), n_dev)
     done = 0
     for length in lengths:
