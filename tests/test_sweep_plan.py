@@ -1,6 +1,7 @@
 """The sweep's chunks (mjxswarm.sweep.plan): every run once, sizes within the budget."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -70,7 +71,10 @@ def test_memory_per_arena_follows_the_neighbour_path():
 
 
 def test_memory_estimate_covers_the_compiled_grid_program():
-    config = _swarm(50).replace(horizon_s=0.128)
+    # the program of tests/test_neighbours.py::test_fifty_robot_episode_runs_on_the_grid
+    # (the session's persistent compilation cache holds it once)
+    config = mx.Config(n_robots=50, n_events=100, arena_size=1.6 * math.sqrt(10),
+                       camera_range=1.0, horizon_s=0.64)
     m = sim.compile_evaluate(config, 2, devices=1)
     if m is None:
         pytest.skip("this backend reports no memory analysis")
