@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .config import Config
-from .execution import GRID_MIN_ROBOTS
+from .execution import default_neighbours
 
 # Objects one robot's camera looks at on the neighbour grid: its window rows' slots and the
 # candidates it keeps are set by the plan's capacities, not by the swarm (docs/model.md
@@ -16,13 +16,13 @@ def per_arena_bytes(config: Config, neighbours: str | None = None) -> int:
     measured about 11.5 KB at the default config (XLA memory_analysis); this estimate, about
     280 KB there, allows some 25x for other backends' layouts and fusion choices; MJX's
     contact arrays get 50x more. neighbours: the plan's path ("all_pairs" or "grid";
-    default: the one `plan_for` picks, the grid from `GRID_MIN_ROBOTS` robots). All pairs,
+    default: the one `plan_for` picks, `execution.default_neighbours`). All pairs,
     each robot's camera spans every robot and event, so memory grows as n (n + m); on the
     grid at most `GRID_CAMERA_OBJECTS` each, so it grows as n (measured against the
     compiled programs in docs/sweeps.md). The compiled program's real figure goes to the
     manifest."""
     if neighbours is None:
-        neighbours = "grid" if config.n_robots >= GRID_MIN_ROBOTS else "all_pairs"
+        neighbours = default_neighbours(config)
     if neighbours not in ("all_pairs", "grid"):
         raise ValueError(f"neighbours={neighbours!r} is not allowed: one of 'all_pairs', "
                          "'grid' or None (the plan's default)")

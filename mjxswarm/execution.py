@@ -99,6 +99,13 @@ LAYOUTS = ("batch_major", "batch_minor")
 # the 2-core CPU, benchmarks/bench_scaling.py, docs/performance.md "Swarm size").
 GRID_MIN_ROBOTS = 50
 
+
+def default_neighbours(config: Config) -> str:
+    """The neighbour path `plan_for` picks for `config`: "grid" from `GRID_MIN_ROBOTS`
+    robots per arena, else "all_pairs" (also the memory and rate estimates' default)."""
+    return "grid" if config.n_robots >= GRID_MIN_ROBOTS else "all_pairs"
+
+
 # Smallest per-device batch of arenas for the Pallas camera kernel and the unrolled loop
 # on GPUs. Measured on an H100 (whole simulator, docs/performance.md): kernel 1.58e7,
 # 5.09e7, 1.36e8, 2.17e8 arena-steps/s at 1024, 4096, 16384, 65536 arenas; XLA form
@@ -240,7 +247,7 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
             raise ValueError(f"{name}={v!r} is out of range: an integer >= 1")
     per_device = math.ceil(batch / devices)
     gpu, large = platform == "gpu", per_device >= KERNEL_MIN_BATCH
-    grid = config.n_robots >= GRID_MIN_ROBOTS
+    grid = default_neighbours(config) == "grid"
     return Plan(
         reductions="native" if platform == "cpu" else "chains",
         materialise=platform == "cpu",
@@ -316,7 +323,7 @@ def _arena_rate(config: Config, platform: str, devices: int) -> float:
     n = config.n_robots
     if n > 5:
         per_robot = (_GRID_SHARE.get(platform, _GRID_SHARE_ACCEL)
-                     if n >= GRID_MIN_ROBOTS else 5.0 / n)
+                     if default_neighbours(config) == "grid" else 5.0 / n)
         rate *= per_robot * 5.0 / n
     if config.backend == "mjx":
         rate /= 50.0   # contacts and a constraint solver per substep
