@@ -375,25 +375,51 @@ def cli_failure(error: BaseException, saved: str) -> int:
     return 2
 
 
+_terminate_requested = False
+
+
 class sigterm_raises:
     """Within a `with` block, SIGTERM raises `Terminated` instead of killing the process
     at once, so a command line can end cleanly (exit 143) with its finished work saved.
-    Outside the main thread it does nothing."""
+    Outside the main thread it does nothing.
+
+    Python swallows an exception raised where it cannot propagate (a garbage-collector
+    callback, a `__del__`, a weakref finaliser: JAX runs its own at gc time), so the
+    handler also records the signal: `check_terminated()` at each unit of work (a sweep's
+    chunk, a PSO iteration) raises it again, and the block's end raises it if nothing did,
+    so a swallowed SIGTERM still ends the command with 143 at the next boundary."""
 
     def __enter__(self):
         import signal
         import threading
+        global _terminate_requested
         self._old = None
+        _terminate_requested = False
         if threading.current_thread() is threading.main_thread():
             def handler(signum, frame):
+                global _terminate_requested
+                _terminate_requested = True
                 raise Terminated()
             self._old = signal.signal(signal.SIGTERM, handler)
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, exc, tb):
+        global _terminate_requested
         if self._old is not None:
             import signal
             signal.signal(signal.SIGTERM, self._old)
+        pending, _terminate_requested = _terminate_requested, False
+        if pending and exc_type is None:
+            raise Terminated()
+        return False
+
+
+def check_terminated() -> None:
+    """Raise `Terminated` if SIGTERM arrived inside `sigterm_raises` and its exception
+    was swallowed on the way (see there); a no-op otherwise. Called between units of
+    work, never inside traced code."""
+    if _terminate_requested:
+        raise Terminated()
 
 
 def one_line_parser_error(parser) -> None:

@@ -40,3 +40,39 @@ def test_manifest_says_what_made_a_result():
     for k in ("version", "jax", "python", "platform", "devices", "git_revision", "created_utc"):
         assert k in m
     assert m["extra_key"] == 1 and m["devices"]
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_sigterm_swallowed_in_a_gc_callback_still_ends_the_command():
+    """A SIGTERM whose `Terminated` lands inside a garbage-collector callback (JAX runs one)
+    is swallowed by Python; the command must still end with it at its next unit of work
+    (`check_terminated`), or at the block's end, not run on to a clean exit 0."""
+    import gc
+    import signal
+
+    seen = []
+
+    def callback(phase, info):
+        if phase == "start" and not seen:
+            seen.append(phase)
+            os.kill(os.getpid(), signal.SIGTERM)
+            sum(range(1000))   # Python work inside the callback: the handler runs here
+
+    old = signal.getsignal(signal.SIGTERM)
+    gc.callbacks.append(callback)
+    try:
+        with pytest.raises(mio.Terminated):
+            with mio.sigterm_raises():
+                gc.collect()          # Terminated raised and swallowed in the callback
+                assert seen == ["start"]
+                mio.check_terminated()
+                pytest.fail("check_terminated did not raise")   # pragma: no cover
+        seen.clear()
+        with pytest.raises(mio.Terminated):   # nothing checked: the block's end raises
+            with mio.sigterm_raises():
+                gc.collect()
+        with mio.sigterm_raises():            # no signal: nothing raised, state reset
+            mio.check_terminated()
+    finally:
+        gc.callbacks.remove(callback)
+    assert signal.getsignal(signal.SIGTERM) == old   # the handler is put back

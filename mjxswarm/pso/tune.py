@@ -208,6 +208,7 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
     iteration_s = []
     try:
         for t in range(done, spec.iterations):
+            mio.check_terminated()
             t0 = time.perf_counter()
             rows = swarm.ask()
             before = swarm.before

@@ -349,6 +349,7 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
                leave=True, dynamic_ncols=True)
     try:
         for i in todo:
+            mio.check_terminated()
             a, b = chunks[i]
             t0 = time.perf_counter()
             frame = _chunk_frame(sweep, a, b, chunk_size, n_dev, segments, bar.update)
