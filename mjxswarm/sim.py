@@ -512,40 +512,68 @@ def _planned_metrics(config, plan, params, keys):
 _evaluate_planned = planned_jit(_planned_metrics)
 
 
-# The same episodes cut into segments of the episode loop, one compiled call each, so a
-# caller can report progress inside a long call: reset, then each segment's steps, then
-# the metrics of the final state.
-@planned_jit
-def _reset_planned(config, plan, params, keys):
-    with execution.active(plan):
-        return jax.vmap(lambda p, k: reset(config, p, k))(params, keys)
+def _on_devices(fun: Callable, n_dev: int) -> Callable:
+    """fun (batched arguments -> batched outputs, every leaf with the batch axis first) run
+    on n_dev local devices as n_dev programs, each over its own shard of the batch
+    (`shard_map`), instead of one program that XLA's SPMD partitioner splits: the runs
+    are independent, and the partitioner gathers the whole batch onto every device around
+    an op it cannot split (MJX's collision `top_k` at 50 robots), a collective inside the
+    episode loop, which XLA's CPU devices ran into a deadlock. fun itself for n_dev 1."""
+    if n_dev <= 1:
+        return fun
+    spec = jax.sharding.PartitionSpec("batch")
+    return jax.shard_map(fun, mesh=_batch_sharding(n_dev).mesh, in_specs=spec,
+                         out_specs=spec, check_vma=False)
 
 
 @functools.partial(planned_jit, static=3)
-def _advance_planned(config, plan, length, params, state):
-    with execution.active(plan):
-        return jax.vmap(lambda p, st: run_from(config, p, st, length=length))(params, state)
+def _evaluate_sharded(config, plan, n_dev, params, keys):
+    """`_evaluate_planned` over n_dev devices (`_on_devices`)."""
+    return _on_devices(functools.partial(_planned_metrics, config, plan), n_dev)(params, keys)
 
 
-@planned_jit
-def _final_metrics_planned(config, plan, state):
-    with execution.active(plan):
-        return jax.vmap(lambda st: metrics.run_metrics(config, st))(state)
+# The same episodes cut into segments of the episode loop, one compiled call each, so a
+# caller can report progress inside a long call: reset, then each segment's steps, then
+# the metrics of the final state.
+# n_dev (static): the devices the batch is placed on (`_on_devices`).
+@functools.partial(planned_jit, static=3)
+def _reset_planned(config, plan, n_dev, params, keys):
+    def f(params, keys):
+        with execution.active(plan):
+            return jax.vmap(lambda p, k: reset(config, p, k))(params, keys)
+    return _on_devices(f, n_dev)(params, keys)
+
+
+@functools.partial(planned_jit, static=4)
+def _advance_planned(config, plan, length, n_dev, params, state):
+    def f(params, state):
+        with execution.active(plan):
+            return jax.vmap(lambda p, st: run_from(config, p, st, length=length))(params, state)
+    return _on_devices(f, n_dev)(params, state)
+
+
+@functools.partial(planned_jit, static=3)
+def _final_metrics_planned(config, plan, n_dev, state):
+    def f(state):
+        with execution.active(plan):
+            return jax.vmap(lambda st: metrics.run_metrics(config, st))(state)
+    return _on_devices(f, n_dev)(state)
 
 
 def _segmented_metrics(config, plan, params, keys, lengths, on_segment=None, n_dev=1):
     """`_evaluate_planned`'s metrics through one call per segment of `lengths` steps;
     on_segment(steps done, steps in all) after each; n_dev: the devices the batch is
     placed on (`_place`), which the state between segments keeps."""
-    state = _state_placed(_reset_planned(config, plan, params, keys), n_dev)
+    state = _state_placed(_reset_planned(config, plan, n_dev, params, keys), n_dev)
     done = 0
     for length in lengths:
-        state = _state_placed(_advance_planned(config, plan, length, params, state), n_dev)
+        state = _state_placed(_advance_planned(config, plan, length, n_dev, params, state),
+                              n_dev)
         done += length
         if on_segment is not None:
             jax.block_until_ready(state.pose)
             on_segment(done, config.n_steps)
-    return _final_metrics_planned(config, plan, state)
+    return _final_metrics_planned(config, plan, n_dev, state)
 
 
 def _batch_sharding(n_devices: int):
@@ -569,14 +597,36 @@ def _state_placed(state, n_dev: int, abstract: bool = False):
     return jax.device_put(state, sharding)
 
 
-def _n_devices(devices: int | None) -> int:
+def device_limit(config: Config | None = None) -> int:
+    """The most local devices one call of `config` may split its batch over: all of
+    them, except for the MJX backend on CPU devices, which gets one. MJX's Newton solver
+    calls jaxlib's batched LAPACK kernels (Cholesky, triangular solves), which hand their
+    batch to the CPU client's intra-op thread pool and wait for it from inside that pool:
+    with several host devices running at once, every worker can end up waiting and the
+    call never returns (seen at 50 robots on 2 host devices, and for a bare batched
+    `jnp.linalg.cholesky` of 30 x 30 matrices at 256 per device; docs/mjx.md)."""
     local = jax.local_device_count()
+    if config is not None and config.backend == "mjx" and \
+            jax.local_devices()[0].platform == "cpu":
+        return 1
+    return local
+
+
+def _n_devices(devices: int | None, config: Config | None = None) -> int:
+    """The devices a call splits its batch over: `devices`, checked, or by default all
+    that `device_limit(config)` allows."""
+    local, limit = jax.local_device_count(), device_limit(config)
     if devices is None:
-        return local
+        return limit
     if not isinstance(devices, (int, np.integer)) or isinstance(devices, bool) \
             or not 1 <= devices <= local:
         raise ValueError(f"devices={devices!r} is out of range: allowed 1..{local} "
                          "(this process's local devices)")
+    if devices > limit:
+        raise ValueError(f"devices={devices!r} is not allowed for Config(backend="
+                         f"{config.backend!r}) on CPU devices: allowed 1 (jaxlib's batched "
+                         "LAPACK kernels, which MJX's solver uses, can deadlock when several "
+                         "host devices run at once; see sim.device_limit)")
     return int(devices)
 
 
@@ -613,12 +663,13 @@ def evaluate(config: Config, params: Params, keys: jax.Array, devices: int | Non
     keys = jnp.asarray(keys)
     if keys.shape[0] != b:
         raise ValueError(f"keys has {keys.shape[0]} entries for {b} settings")
-    n_dev = _n_devices(devices)
+    n_dev = _n_devices(devices, config)
     params, keys = _place(params, keys, n_dev)
     plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
     lengths = execution.segment_lengths(config.n_steps, segments)
     if len(lengths) == 1:
-        out = _evaluate_planned(config, plan, params, keys)
+        out = _evaluate_planned(config, plan, params, keys) if n_dev == 1 else \
+            _evaluate_sharded(config, plan, n_dev, params, keys)
     else:
         out = _segmented_metrics(config, plan, params, keys, lengths, on_segment, n_dev)
     return metrics.columns(config, {k: np.asarray(v)[:b] for k, v in out.items()})
@@ -637,12 +688,14 @@ def evaluate_fn(config: Config, plan: Plan | None = None, *, batch: int = 1,
     same params and keys. Called at the top level (or `.lower(...)`) it compiles with the
     plan's XLA options (`Plan.xla_options`); inside a user's `jit` the outer program's
     options apply (pass `compiler_options=dict(plan.xla_options)` to that `jit` for the
-    same build)."""
+    same build). devices > 1: B (a multiple of devices) is split over that many local
+    devices, each running its own shard's program (`shard_map`), as `evaluate` does."""
     if not isinstance(config, Config):
         raise TypeError(f"config must be mjxswarm.Config, got {type(config).__name__}")
+    devices = _n_devices(devices, config)
     plan = plan_for(config, batch, devices) if plan is None else plan
-    return _jit_with_options(functools.partial(_planned_metrics, config, plan),
-                             options=plan.xla_options)
+    return _jit_with_options(_on_devices(functools.partial(_planned_metrics, config, plan),
+                                         devices), options=plan.xla_options)
 
 
 def rollouts(config: Config, params: Params, keys: jax.Array,
@@ -676,19 +729,21 @@ def compile_evaluate(config: Config, batch: int, devices: int | None = None,
         raise ValueError(f"batch={batch!r} is out of range: allowed an integer >= 1")
     params = Params.stack([Params()] * int(batch))
     keys = _run_keys(0, np.zeros(batch, np.uint32), np.arange(batch, dtype=np.uint32))
-    n_dev = _n_devices(devices)
+    n_dev = _n_devices(devices, config)
     params, keys = _place(params, keys, n_dev)
     plan = plan_for(config, keys.shape[0], n_dev) if plan is None else plan
     lengths = execution.segment_lengths(config.n_steps, segments)
     if len(lengths) == 1:
-        compiled = _evaluate_planned.lower(config, plan, params, keys).compile()
+        compiled = (_evaluate_planned.lower(config, plan, params, keys) if n_dev == 1 else
+                    _evaluate_sharded.lower(config, plan, n_dev, params, keys)).compile()
     else:
-        state = _state_placed(jax.eval_shape(lambda p, k: _reset_planned(config, plan, p, k),
-                                             params, keys), n_dev, abstract=True)
-        _reset_planned.lower(config, plan, params, keys).compile()
-        _final_metrics_planned.lower(config, plan, state).compile()
+        state = _state_placed(jax.eval_shape(
+            lambda p, k: _reset_planned(config, plan, n_dev, p, k), params, keys), n_dev,
+            abstract=True)
+        _reset_planned.lower(config, plan, n_dev, params, keys).compile()
+        _final_metrics_planned.lower(config, plan, n_dev, state).compile()
         for length in sorted(set(lengths), reverse=True):
-            c = _advance_planned.lower(config, plan, length, params, state).compile()
+            c = _advance_planned.lower(config, plan, length, n_dev, params, state).compile()
             compiled = c if length == lengths[0] else compiled
     try:
         return compiled.memory_analysis()
@@ -741,14 +796,14 @@ def simulate_runs(config: Config, params: Params, setting: np.ndarray, run: np.n
     check_rows(config, n)
     size = n if batch is None else int(batch)
     if batch is None and n:
-        size = min(n, _calls_fit(config, _n_devices(devices), plan))
+        size = min(n, _calls_fit(config, _n_devices(devices, config), plan))
     flat = params[setting]
     # on the host: the calls below take rows of it (numpy indexing: no program per call)
     keys = np.asarray(_run_keys(seed, np.asarray(ids[setting], np.uint32),
                                np.asarray(run, np.uint32)))
     if segments is None:
         segments = 1 if progress is None or not n else execution.segments_for(
-            config, size, _n_devices(devices))
+            config, size, _n_devices(devices, config))
     parts = []
     if config.chain_runs:
         parts.append(_chained_rows(config, params, setting, run, ids, seed, plan,

@@ -131,3 +131,50 @@ def test_segmented_calls_over_two_devices_use_the_programs_compiled_ahead():
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip().splitlines()[-1] == "[10, 20, 30, 40] []", r.stdout
+
+
+_DEVICES = """
+import json, re
+import jax, jax.numpy as jnp
+import mjxswarm as mx
+from mjxswarm import sim
+mjx = mx.Config(backend="mjx")
+out = {"planar": sim._n_devices(None, mx.Config()), "mjx": sim._n_devices(None, mjx)}
+try:
+    sim._n_devices(2, mjx)
+    out["mjx_2"] = "allowed"
+except ValueError as e:
+    out["mjx_2"] = str(e)
+def f(x):   # a batched op XLA's SPMD partitioner does not split along the batch
+    return jax.vmap(lambda r: jax.lax.top_k(r, 3)[0])(x)
+x = jax.device_put(jnp.arange(4 * 64, dtype=jnp.float32).reshape(4, 64), sim._batch_sharding(2))
+def collectives(fn):
+    text = jax.jit(fn).lower(x).compile().as_text()
+    return len(re.findall(r"= \\S+ (?:all-gather|all-reduce|collective-permute|all-to-all)\\(", text))
+out["jit"], out["on_devices"] = collectives(f), collectives(sim._on_devices(f, 2))
+out["same"] = bool((jax.jit(f)(x) == jax.jit(sim._on_devices(f, 2))(x)).all())
+print(json.dumps(out))
+"""
+
+
+def test_several_host_devices_run_independent_programs_and_mjx_keeps_to_one():
+    """Over several devices each device runs its own shard's program (`sim._on_devices`):
+    a sharded jit gathers the whole batch onto every device around an op the partitioner
+    cannot split (MJX's collision top_k), a collective inside the episode loop. And MJX on
+    CPU devices runs on one (`sim.device_limit`): its solver's batched LAPACK kernels
+    deadlocked on two host devices (a 50-robot sweep never returned); asking for two is
+    refused with the reason, not left to hang."""
+    import json
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2 "
+           + os.environ.get("MJXSWARM_TEST_XLA_FLAGS", "")}
+    r = subprocess.run([sys.executable, "-c", _DEVICES], env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["planar"] == 2 and out["mjx"] == 1
+    assert "devices=2 is not allowed" in out["mjx_2"] and "allowed 1" in out["mjx_2"]
+    assert out["jit"] >= 1, out          # what the partitioner does (why _on_devices exists)
+    assert out["on_devices"] == 0 and out["same"], out

@@ -222,7 +222,7 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
     t_wall = time.perf_counter()
     if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
         raise ValueError(f"chunk_size={chunk_size!r} is out of range: allowed an integer >= 1")
-    n_dev = sim._n_devices(devices)
+    n_dev = sim._n_devices(devices, sweep.config)
     platform = jax.local_devices()[0].platform
     proc, n_proc = jax.process_index(), jax.process_count()
     total = sweep.total_runs
