@@ -693,6 +693,10 @@ def evaluate_fn(config: Config, plan: Plan | None = None, *, batch: int = 1,
     if not isinstance(config, Config):
         raise TypeError(f"config must be mjxswarm.Config, got {type(config).__name__}")
     devices = _n_devices(devices, config)
+    if devices > 1 and (not isinstance(batch, (int, np.integer)) or batch % devices):
+        raise ValueError(f"batch={batch!r} is not allowed with devices={devices}: the per-call "
+                         f"batch, a multiple of {devices} (each device runs an equal shard; "
+                         "`evaluate` pads a batch to one)")
     plan = plan_for(config, batch, devices) if plan is None else plan
     return _jit_with_options(_on_devices(functools.partial(_planned_metrics, config, plan),
                                          devices), options=plan.xla_options)

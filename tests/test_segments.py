@@ -153,6 +153,11 @@ def collectives(fn):
     return len(re.findall(r"= \\S+ (?:all-gather|all-reduce|collective-permute|all-to-all)\\(", text))
 out["jit"], out["on_devices"] = collectives(f), collectives(sim._on_devices(f, 2))
 out["same"] = bool((jax.jit(f)(x) == jax.jit(sim._on_devices(f, 2))(x)).all())
+try:
+    mx.evaluate_fn(mx.Config(), batch=3, devices=2)
+    out["odd_batch"] = "allowed"
+except ValueError as e:
+    out["odd_batch"] = str(e)
 print(json.dumps(out))
 """
 
@@ -178,3 +183,4 @@ def test_several_host_devices_run_independent_programs_and_mjx_keeps_to_one():
     assert "devices=2 is not allowed" in out["mjx_2"] and "allowed 1" in out["mjx_2"]
     assert out["jit"] >= 1, out          # what the partitioner does (why _on_devices exists)
     assert out["on_devices"] == 0 and out["same"], out
+    assert out["odd_batch"].startswith("batch=3 is not allowed with devices=2"), out
