@@ -517,8 +517,9 @@ def _on_devices(fun: Callable, n_dev: int) -> Callable:
     on n_dev local devices as n_dev programs, each over its own shard of the batch
     (`shard_map`), instead of one program that XLA's SPMD partitioner splits: the runs
     are independent, and the partitioner gathers the whole batch onto every device around
-    an op it cannot split (MJX's collision `top_k` at 50 robots), a collective inside the
-    episode loop, which XLA's CPU devices ran into a deadlock. fun itself for n_dev 1."""
+    an op it cannot split (MJX's collision `top_k` at 50 robots): a collective inside the
+    episode loop, where every device waits for the others and computes the op for the
+    whole batch. fun itself for n_dev 1."""
     if n_dev <= 1:
         return fun
     spec = jax.sharding.PartitionSpec("batch")
