@@ -422,6 +422,30 @@ def check_terminated() -> None:
         raise Terminated()
 
 
+class plain_warnings:
+    """Command lines: print the package's own warnings (`SmallSampleWarning`,
+    `FlatObjectiveWarning`, ...) as one line "warning: <message>" on stderr, without
+    the source line Python's default format adds; other warnings keep that format.
+    Only the format changes, so `warnings` filters and recorders (pytest.warns) still
+    see every warning."""
+
+    def __enter__(self):
+        import warnings
+        self._old = warnings.formatwarning
+
+        def format(message, category, filename, lineno, line=None):
+            if category.__module__.split(".")[0] == "mjxswarm":
+                return f"\nwarning: {message}\n"
+            return self._old(message, category, filename, lineno, line)
+        warnings.formatwarning = format
+        return self
+
+    def __exit__(self, *exc):
+        import warnings
+        warnings.formatwarning = self._old
+        return False
+
+
 def one_line_parser_error(parser) -> None:
     """Make an argparse parser report a usage error as one line ("error: ...; see
     --help") with exit status 2, instead of the usage block."""

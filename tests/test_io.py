@@ -76,3 +76,16 @@ def test_sigterm_swallowed_in_a_gc_callback_still_ends_the_command():
     finally:
         gc.callbacks.remove(callback)
     assert signal.getsignal(signal.SIGTERM) == old   # the handler is put back
+
+
+def test_plain_warnings_print_the_package_s_warnings_as_one_line():
+    import warnings
+
+    from mjxswarm import tables
+    before = warnings.formatwarning
+    with mio.plain_warnings():
+        ours = warnings.formatwarning("too few runs", tables.SmallSampleWarning, "x.py", 3)
+        other = warnings.formatwarning("old", DeprecationWarning, "x.py", 3, line="f()")
+    assert ours == "\nwarning: too few runs\n"
+    assert other.startswith("x.py:3: DeprecationWarning: old") and "f()" in other
+    assert warnings.formatwarning is before

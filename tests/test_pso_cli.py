@@ -237,3 +237,34 @@ def test_final_chunks_equal_one_simulate_call():
     one = simulate(cfg, params, runs=4, seed=2, settings=ids, labels=["a", "b", "c"])
     chunked = simulate(cfg, params, runs=4, seed=2, settings=ids, labels=["a", "b", "c"], batch=5)
     pd.testing.assert_frame_equal(one, chunked)
+
+
+def test_too_short_episodes_are_named_in_a_warning_and_the_manifest(weighted_run):
+    # TINY's 10-s episodes complete a task or two: a count too coarse to rank settings
+    out, path = weighted_run
+    h = pd.read_parquet(out / "history.parquet")
+    manifest = json.loads((out / "manifest.json").read_text())
+    spec = tunespec.load(path)
+    from mjxswarm.pso.objective import MIN_TASKS_PER_RUN, cannot_rank
+    first = h[h.iteration == 0]
+    # the history's N/T times the horizon is the tasks per row: the median run is short
+    assert np.median(first["tasks_per_min"] * spec.config.horizon_s / 60) < MIN_TASKS_PER_RUN
+    (why,) = manifest["warnings"]
+    assert "horizon_s = 10 s" in why and "cannot rank" in why and "180 s" in why
+
+    def means(fit):
+        return {"tasks_per_min": np.asarray(fit, float), "one_minus_d_per_n": np.zeros(len(fit))}
+
+    many = pd.DataFrame({"tasks": [4, 6, 5, 7]})
+    assert cannot_rank(spec, many, means([5.0, 6.0])) is None
+    same = cannot_rank(spec, many, means([6.0, 6.0, 6.0]))
+    assert "all 3 evaluated settings scored the same" in same and "task(s)" not in same
+    few = cannot_rank(spec, pd.DataFrame({"tasks": [0, 1, 1, 2]}), means([5.0, 6.0]))
+    assert "the median episode completed 1 task(s) in horizon_s = 10 s" in few
+    assert "scored the same" not in few
+
+
+def test_too_short_episodes_warn_at_the_command_line(tmp_path):
+    path = write(tmp_path, iterations=1)
+    with pytest.warns(UserWarning, match=r"pso tiny: the objective cannot rank the settings"):
+        assert main([str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-gif"]) == 0

@@ -76,7 +76,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:
-        with mio.sigterm_raises():
+        with mio.sigterm_raises(), mio.plain_warnings():
             result = tune.run(spec, args.out, resume=args.resume, quiet=args.quiet,
                               overwrite=args.overwrite, formats=formats)
             from .. import report

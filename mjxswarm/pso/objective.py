@@ -2,7 +2,8 @@
 
 `evaluate_rows` runs every row (E settings) in one batched `simulate` call; `score` is
 the weighted sum of normalised metrics (maximised); `fitness` is what the swarm
-minimises (-score, or the negated metric pair in Pareto mode).
+minimises (-score, or the negated metric pair in Pareto mode); `cannot_rank` says when
+an iteration's evaluations are too coarse to rank the rows (episodes too short).
 """
 from __future__ import annotations
 
@@ -36,6 +37,35 @@ def evaluate_rows(spec: TuneSpec, values: np.ndarray, setting_ids: np.ndarray, r
                   settings=setting_ids, batch=batch)
     means = df.groupby("setting", sort=False)[list(METRICS)].mean().reindex(setting_ids)
     return df, {m: means[m].to_numpy(np.float64) for m in METRICS}
+
+
+# Below this median of tasks per episode, N/T takes only a few values (0, 1, 2 tasks in
+# horizon_s) and two settings' means differ by the noise of a count that small.
+MIN_TASKS_PER_RUN = 3
+
+
+class FlatObjectiveWarning(UserWarning):
+    """The tuning objective cannot rank the settings it evaluated (episodes too short)."""
+
+
+def cannot_rank(spec: TuneSpec, runs: pd.DataFrame, means: dict) -> str | None:
+    """Why one iteration's evaluations cannot rank its rows, or None: every row's
+    fitness equal, or a median below MIN_TASKS_PER_RUN tasks per episode (runs: the
+    run table of `evaluate_rows`, one row per episode with its `tasks`)."""
+    fit = fitness(spec, means)
+    median = float(np.median(runs["tasks"].to_numpy(np.float64)))
+    reasons = []
+    if fit.size > 1 and np.all(fit == fit.flat[0]):
+        reasons.append(f"all {fit.shape[0]} evaluated settings scored the same")
+    if median < MIN_TASKS_PER_RUN:
+        reasons.append(f"the median episode completed {median:g} task(s) in "
+                       f"horizon_s = {spec.config.horizon_s:g} s (fewer than "
+                       f"{MIN_TASKS_PER_RUN})")
+    if not reasons:
+        return None
+    return (f"pso {spec.name}: the objective cannot rank the settings: "
+            + " and ".join(reasons) + "; the swarm is steered by noise. Lengthen "
+            "[config] horizon_s (the paper's episodes are 180 s) or raise runs.")
 
 
 class SimulatorObjective:

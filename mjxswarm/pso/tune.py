@@ -28,6 +28,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -40,7 +41,7 @@ from . import checkpoint
 from .checkpoint import TuneError
 from .checkpoint import arrays_checksum as _arrays_checksum  # noqa: F401 - tests, old name
 from .driver import Swarm
-from .objective import evaluate_rows, fitness, score
+from .objective import FlatObjectiveWarning, cannot_rank, evaluate_rows, fitness, score
 from .selection import final_selection, final_settings, start_label
 from .tunespec import METRICS, TuneSpec
 
@@ -206,6 +207,7 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
     bar = progress_bar(total=spec.iterations, initial=done, desc=spec.name, unit="it",
                        disable=quiet)
     iteration_s = []
+    warned = []   # checked on this invocation's first iteration; kept in the manifest
     try:
         for t in range(done, spec.iterations):
             mio.check_terminated()
@@ -214,7 +216,10 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
             before = swarm.before
             values = spec.space.decode(rows)
             ids = t * e + np.arange(e)
-            _, means = evaluate_rows(spec, values, ids, spec.runs)
+            runs, means = evaluate_rows(spec, values, ids, spec.runs)
+            if t == done and (why := cannot_rank(spec, runs, means)):
+                warnings.warn(why, FlatObjectiveWarning, stacklevel=2)
+                warned.append(why)
             state = swarm.tell(fitness(spec, means))
             best = _best_score(spec, state)
             _append_history(spec, history, t, rows, values, means, before, state, ids, best)
@@ -289,7 +294,7 @@ def _run(spec: TuneSpec, out_dir: Path, *, resume: bool, quiet: bool, overwrite:
                    "final_episodes": len(final["runs"]), "resumed_at": timings["resumed_at"]},
         timing={"wall_s": timings["wall_s"], "final_s": final_s,
                 "iteration_s": iteration_s, "compile_s": timings.get("compile_s")},
-        files=files))
+        warnings=warned, files=files))
     if not quiet:
         _report(spec, final, out_dir)
     return TuneResult(out_dir=out_dir, best=final["best"], history=history_df,

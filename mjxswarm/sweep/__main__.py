@@ -108,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         path = resolve_file(args.file)
         sweep = load(path, runs=args.runs, seed=args.seed, backend=args.backend)
-        with mio.sigterm_raises():
+        with mio.sigterm_raises(), mio.plain_warnings():
             manifest = run(sweep, args.out, chunk_size=args.chunk_size, resume=args.resume,
                            quiet=args.quiet, memory_gib=args.memory_gib, overwrite=args.overwrite,
                            formats=args.format)
