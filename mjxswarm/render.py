@@ -286,44 +286,129 @@ def episode_gif(config: Config, params: "Params", key: "jax.Array", path: str | 
     return episode_video(short, ro, path, size=size, every=every, fps=fps)
 
 
+def _episode_source(source: str, setting: str | None, run: int, seed: int | None,
+                    backend: str | None) -> tuple:
+    """What `python -m mjxswarm.render SOURCE` draws: (Config, Params, key, description).
+
+    SOURCE is a preset of the paper (the default Config; key: run `run` of setting 0 with
+    `seed`, default 0), a sweep file or shipped sweep name (its Config, the setting
+    labelled `setting`, default its first; key: that run of that setting exactly as the
+    sweep computes it, with the file's seed unless `seed` is given), or a sweep's or tuning
+    run's output folder (its Config, Params and seed, read from the run's row: the episode
+    whose metrics that row holds). Raises ValueError naming what is wrong."""
+    import jax
+
+    from . import presets, results
+    from .config import PARAM_NAMES, Params
+    from .sim import run_key
+    if not isinstance(run, int) or run < 0:
+        raise ValueError(f"--run {run!r} is out of range: allowed an integer >= 0")
+    folder = Path(source)
+    if folder.is_dir() and any((folder / f).is_file() for f in ("runs.parquet", "final.parquet")):
+        res = results.load(folder)
+        if seed is not None:
+            raise ValueError(f"--seed {seed}: {folder} fixes each run's key (its seed column); "
+                             "leave --seed out")
+        if backend is not None and backend != res.config.backend:
+            raise ValueError(f"--backend {backend}: {folder} was run with backend "
+                             f"{res.config.backend!r}; leave --backend out")
+        labels = list(dict.fromkeys(res.runs["label"].astype(str)))
+        label = labels[0] if setting is None else setting
+        if label not in labels:
+            raise ValueError(f"--setting {label!r} is not in {folder}: its settings are "
+                             f"{', '.join(labels)}")
+        rows = res.runs[(res.runs["label"].astype(str) == label) & (res.runs["run"] == run)]
+        if rows.empty:
+            have = sorted(int(r) for r in res.runs.loc[res.runs["label"].astype(str) == label, "run"])
+            raise ValueError(f"--run {run}: {folder} holds runs {have[0]}..{have[-1]} of "
+                             f"setting {label}" if have else f"no runs of {label}")
+        row = rows.iloc[0]
+        params = Params(**{k: float(row[k]) for k in PARAM_NAMES})
+        key_of = (int(row["seed"]), int(row["setting"]), run)
+        return (res.config, params, run_key(*key_of),
+                f"{folder} setting {label}, run {run} (key: seed {key_of[0]}, setting "
+                f"{key_of[1]}, run {run})")
+    if source in presets.NAMES:
+        if setting is not None:
+            raise ValueError(f"--setting {setting!r}: a preset is one setting; --setting "
+                             "picks a setting of a sweep file or output folder")
+        seed = 0 if seed is None else seed
+        config = Config() if backend is None else Config(backend=backend)
+        return (config, presets.get(source).params, run_key(seed, 0, run),
+                f"{source}, seed {seed}, run {run}")
+    from .files import resolve_file
+    from .spec import SpecError
+    from .sweep.schema import load
+    try:
+        sweep = load(resolve_file(source), seed=seed, backend=backend)
+    except SpecError as e:
+        raise ValueError(f"{e}; SOURCE is a preset of the paper ({', '.join(presets.NAMES)}), "
+                         "a sweep file or shipped sweep name, or an output folder") from None
+    label = sweep.labels[0] if setting is None else setting
+    if label not in sweep.labels:
+        raise ValueError(f"--setting {label!r} is not in {sweep.path or sweep.name}: its "
+                         f"settings are {', '.join(map(str, sweep.labels))}")
+    i = sweep.labels.index(label)
+    params = jax.tree_util.tree_map(lambda a: a[i], sweep.params)
+    return (sweep.config, params, run_key(sweep.seed, i, run),
+            f"sweep {sweep.name} setting {label}, run {run} (key: seed {sweep.seed}, "
+            f"setting {i}, run {run})")
+
+
 def main(argv: "Sequence[str] | None" = None) -> int:
-    """`python -m mjxswarm.render PRESET --seconds 30 -o episode.gif`."""
+    """`python -m mjxswarm.render SOURCE [--setting L] [--run R] --seconds 30 -o episode.gif`."""
     import argparse
     import sys
 
     from . import presets
     from .config import BACKENDS
-    from .sim import run_key
     p = argparse.ArgumentParser(
         prog="python -m mjxswarm.render",
-        description="Draw one episode of a preset, seen from above, as a GIF (Pillow) or MP4 "
-                    "(ffmpeg): robots coloured by state, events in their colours.",
-        epilog="Example: python -m mjxswarm.render fig9a --seconds 30 -o episode.gif")
-    p.add_argument("preset", metavar="PRESET", choices=presets.NAMES,
-                   help=f"a setting of the paper: {', '.join(presets.NAMES)}")
+        description="Draw one episode, seen from above, as a GIF (Pillow) or MP4 (ffmpeg): "
+                    "robots coloured by state, events in their colours. SOURCE is a preset "
+                    "of the paper, a sweep file (or the name of a shipped one) or an output "
+                    "folder of a sweep or tuning run; for the last two the episode is run "
+                    "RUN of setting LABEL exactly as that sweep computes it, at its swarm "
+                    "size and arena.",
+        epilog="Examples: python -m mjxswarm.render fig9a --seconds 30 -o episode.gif; "
+               "python -m mjxswarm.render scaling --setting 9a -o swarm50.gif; "
+               "python -m mjxswarm.render results/paper --setting 9a --run 3")
+    p.add_argument("source", metavar="SOURCE",
+                   help=f"a setting of the paper ({', '.join(presets.NAMES)}), a sweep file "
+                        "or shipped sweep name (e.g. scaling), or an output folder "
+                        "(e.g. results/paper)")
+    p.add_argument("--setting", default=None, metavar="LABEL",
+                   help="the setting of a sweep file or output folder (default: its first)")
     p.add_argument("--seconds", type=float, default=30.0, help="simulated seconds (default 30)")
     p.add_argument("-o", "--output", default="episode.gif", help="output file, .gif or .mp4 "
                    "(default episode.gif)")
-    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="base seed (default 0 for a preset, the file's for a sweep; an output "
+                        "folder's runs fix theirs)")
     p.add_argument("--run", type=int, default=0,
-                   help="run number: the episode has the key of run RUN of this preset as "
-                        "setting 0 of a sweep with this seed (default 0)")
-    p.add_argument("--size", type=int, default=320, help="image width in pixels (default 320)")
+                   help="run number: the episode has the key of run RUN (default 0); for a "
+                        "preset, of setting 0 of a sweep with this seed")
+    p.add_argument("--size", type=int, default=None,
+                   help="image width in pixels (default 320 for the paper's 1.6 m arena, "
+                        "more for larger arenas, at most 640)")
     p.add_argument("--every", type=int, default=None,
                    help="draw every k-th 64 ms step (default: about 150 frames)")
     p.add_argument("--fps", type=float, default=15.0, help="frames per second (default 15)")
-    p.add_argument("--backend", choices=BACKENDS, default="planar", help="physics backend")
+    p.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="physics backend (default planar, or the sweep file's)")
     args = p.parse_args(argv)
     try:
-        config = Config(backend=args.backend)
-        path = episode_gif(config, presets.get(args.preset).params,
-                           run_key(args.seed, 0, args.run), args.output, seconds=args.seconds,
-                           size=args.size, every=args.every, fps=args.fps)
-    except ValueError as e:
+        config, params, key, what = _episode_source(args.source, args.setting, args.run,
+                                                    args.seed, args.backend)
+        size = video_size(config) if args.size is None else args.size
+        path = episode_gif(config, params, key, args.output, seconds=args.seconds,
+                           size=size, every=args.every, fps=args.fps)
+    except (ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {path} ({Path(path).stat().st_size / 1e3:.0f} kB): {args.preset}, "
-          f"{min(args.seconds, config.horizon_s):g} s, seed {args.seed}, run {args.run}")
+    print(f"wrote {path} ({Path(path).stat().st_size / 1e3:.0f} kB): {what}, "
+          f"{min(args.seconds, config.horizon_s):g} s, {config.n_robots} robots in a "
+          f"{config.arena_size:g} m arena")
     return 0
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import warnings
@@ -575,3 +576,33 @@ def test_sweep_with_one_run_warns_and_reports_no_interval(tmp_path, capsys):
     assert "± n/a [n/a]" in capsys.readouterr().out
     s = pd.read_csv(tmp_path / "prov" / "summary.csv")
     assert s["tasks_per_min_std"].isna().all() and s["tasks_per_min_ci_low"].isna().all()
+
+
+def test_render_draws_the_run_of_an_output_folder_as_its_sweep_computes_it(sweep_dir, pso_dir,
+                                                                          tmp_path, capsys):
+    """`python -m mjxswarm.render FOLDER --setting L --run R` draws the episode whose
+    metrics that row holds: the same GIF as from the sweep file (same Config, Params and
+    run key: seed 4, setting 1, run 2), another than run 1's."""
+    from mjxswarm import render
+    out, _ = sweep_dir
+    src = out.parent.parent / "prov.toml"
+    a, b, c = (tmp_path / f"{n}.gif" for n in "abc")
+    assert render.main([str(out), "--setting", "b", "--run", "2", "-o", str(a), "--size", "96"]) == 0
+    said = capsys.readouterr().out
+    assert "setting b, run 2 (key: seed 4, setting 1, run 2), 2 s, 2 robots" in said
+    assert render.main([str(src), "--setting", "b", "--run", "2", "-o", str(b), "--size", "96"]) == 0
+    assert render.main([str(src), "--setting", "b", "--run", "1", "-o", str(c), "--size", "96"]) == 0
+    assert a.read_bytes() == b.read_bytes() != c.read_bytes()
+    # a tuning run's folder: its final re-evaluation's rows (the chosen setting pso0)
+    assert render.main([str(pso_dir[0]), "--setting", "pso0", "-o", str(c), "--size", "96"]) == 0
+    assert "setting pso0, run 0 (key: seed 1" in capsys.readouterr().out
+    for argv, message in (
+            ([str(out), "--setting", "z"], "--setting 'z' is not in .*: its settings are a, b"),
+            ([str(out), "--run", "3"], "--run 3: .* holds runs 0..2 of setting a"),
+            ([str(out), "--seed", "1"], "fixes each run's key"),
+            ([str(out), "--backend", "mjx"], "was run with backend 'planar'"),
+            ([str(src), "--setting", "z"], "--setting 'z' is not in .*prov.toml: its settings are a, b"),
+            (["fig9a", "--setting", "b"], "a preset is one setting"),
+            (["fig9a", "--run", "-1"], "--run -1 is out of range")):
+        assert render.main([*argv, "-o", str(c)]) == 2, argv
+        assert re.search(message, capsys.readouterr().err), argv

@@ -157,12 +157,14 @@ def test_render_command_line_writes_an_episode_gif(tmp_path, capsys):
     from PIL import Image
     out = tmp_path / "episode.gif"
     assert render.main(["fig9a", "--seconds", "3.2", "-o", str(out), "--size", "160"]) == 0
-    assert "fig9a, 3.2 s" in capsys.readouterr().out
+    assert "fig9a, seed 0, run 0, 3.2 s, 5 robots in a 1.6 m arena" in capsys.readouterr().out
     with Image.open(out) as im:
         assert im.n_frames == 50 and im.size == (160, 176)      # 50 steps of 64 ms
     assert render.main(["fig9a", "--seconds", "3.2", "-o", str(tmp_path / "x.avi")]) == 2
-    with pytest.raises(SystemExit):
-        render.main(["fig99z"])
+    capsys.readouterr()
+    assert render.main(["fig99z"]) == 2      # neither preset nor sweep nor folder: named
+    err = capsys.readouterr().err
+    assert "fig99z: file not found" in err and "fig3a, fig3b" in err and "scaling" in err
 
 
 def test_top_view_and_camera_of_a_large_swarm(gl):
