@@ -2,15 +2,17 @@
 against two other forms of it, at 5 robots (batch 200) and 500 robots on the grid (batch 2,
 camera_range 1 m, the paper's density), fig9a (issue 17, CPU).
 
-    python benchmarks/materialise_ab.py [HORIZON_S] [cur,B,C]
+    python benchmarks/materialise_ab.py [HORIZON_S] [cur,rows,B,C]
 
-cur: the tree's (a scatter along the leading axis: under vmap the batch becomes a window
-dimension, so the updates are transposed first); B: one scatter of the whole array at
-index 0 of a new leading axis; C: a scatter along the last axis. Every program's outputs
+cur: the tree's (a scatter along the leading axis; under vmap, through a custom_vmap
+rule, along the arena axis); rows: the form before it (the leading axis's scatter as JAX
+batches it: the arenas become a window dimension, so XLA transposes each array first);
+B: one scatter of the whole array at index 0 of a new leading axis; C: a scatter along
+the last axis. Every program's outputs
 are compared bit for bit with the first's. Prints robot-steps/s (best of 6 calls) and
 each form's 500-robot / 5-robot ratio.
 """
-import time, sys, math
+import os, time, sys, math
 import jax, jax.numpy as jnp, numpy as np
 import mjxswarm as mx
 from mjxswarm import numerics, presets, execution
@@ -30,7 +32,19 @@ def varC(*arrays):
         idx = jnp.arange(a.shape[-1])
         out.append(jnp.zeros_like(a).at[..., idx].set(a, unique_indices=True))
     return tuple(out) if len(out) != 1 else out[0]
-V = {"cur": orig, "B": varB, "C": varC}
+def rows(*arrays):
+    """The form up to git 7869d83: a scatter along the leading axis, batched
+    by JAX (the arenas become a window dimension: XLA transposes each array first)."""
+    if not execution.current().materialise:
+        return arrays if len(arrays) != 1 else arrays[0]
+    out = []
+    for a in arrays:
+        a = jnp.asarray(a)
+        out.append(jnp.zeros_like(a).at[jnp.arange(a.shape[0])].set(a, unique_indices=True))
+    return tuple(out) if len(out) != 1 else out[0]
+
+
+V = {"cur": orig, "rows": rows, "B": varB, "C": varC}
 mods = (numerics, mjxswarm.camera, mjxswarm.neighbours, mjxswarm.events, mjxswarm.sensing, mjxswarm.prng, mjxswarm.policy, mjxswarm.sim)
 def patch(f):
     for m in mods:
@@ -70,3 +84,13 @@ for n in (5, 500):
 for nm in names:
     r5 = progs[(nm,5)]; r500 = progs[(nm,500)]
     print(nm, "ratio", (2*r500[0].n_steps*500/best[(nm,500)]) / (200*r5[0].n_steps*5/best[(nm,5)]))
+if len(sys.argv) > 3:   # a JSON of the rows
+    import datetime, json, platform
+    rows_out = [dict(variant=k[0], robots=k[1], batch=int(v[3].shape[0]),
+                     rate=v[3].shape[0] * v[0].n_steps * v[0].n_robots / best[k], best_s=best[k])
+                for k, v in progs.items()]
+    with open(sys.argv[3], "w") as f:
+        json.dump(dict(horizon_s=H, jax=jax.__version__, machine=platform.machine(),
+                       cpus=os.cpu_count(), load=os.getloadavg(),
+                       date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                       rows=rows_out), f, indent=1)

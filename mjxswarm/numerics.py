@@ -201,6 +201,25 @@ def exact_sum(x: jax.Array, axis: int = -1, resolution: float = 2.0 ** (-24)) ->
     return int_sum(q, axis).astype(jnp.float32) * resolution
 
 
+@jax.custom_batching.custom_vmap
+def _computed_once(a: jax.Array) -> jax.Array:
+    """a, copied by a scatter along its leading axis (a fusion barrier on CPUs)."""
+    index = jnp.arange(a.shape[0])
+    return jnp.zeros_like(a).at[index].set(a, unique_indices=True)
+
+
+@_computed_once.def_vmap
+def _computed_once_vmap(axis_size: int, in_batched: list, a: jax.Array):
+    # Along the arena axis, the batched array's own leading axis: each update is one
+    # arena's contiguous block. JAX's batching of the unbatched form scatters along the
+    # second axis with the arenas as a window dimension, so XLA transposes every array
+    # first (the 500-robot step's largest thunks; docs/performance.md).
+    if not in_batched[0]:
+        return _computed_once(a), False
+    index = jnp.arange(axis_size)
+    return jnp.zeros_like(a).at[index].set(a, unique_indices=True), True
+
+
 def materialise(*arrays: jax.Array) -> jax.Array | tuple[jax.Array, ...]:
     """The arrays unchanged, but computed once, where the execution plan says
     (`Plan.materialise`, CPUs). XLA's CPU compiler fuses an elementwise producer into
@@ -209,16 +228,12 @@ def materialise(*arrays: jax.Array) -> jax.Array | tuple[jax.Array, ...]:
     of the 10 x 4 x 5 (event, candidate, robot) entries of the respawn's test); a scatter
     is never fused into its consumers (optimization_barrier is dropped before fusion on
     CPU). On a GPU recomputing is cheaper than the scatter, so there it returns its
-    arguments as they are. Each array's leading axis is scattered onto (a copy: the
-    same bits)."""
+    arguments as they are. Each array is scattered onto a copy of itself (the same bits)
+    along its leading axis, or under vmap along the outermost batch axis."""
     if not execution.current().materialise:
         return arrays if len(arrays) != 1 else arrays[0]
-    out = []
-    for a in arrays:
-        a = jnp.asarray(a)
-        index = jnp.arange(a.shape[0])
-        out.append(jnp.zeros_like(a).at[index].set(a, unique_indices=True))
-    return tuple(out) if len(out) != 1 else out[0]
+    out = tuple(_computed_once(jnp.asarray(a)) for a in arrays)
+    return out if len(out) != 1 else out[0]
 
 
 def take_or_zero(values: jax.Array, index: jax.Array) -> jax.Array:
