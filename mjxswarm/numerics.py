@@ -201,11 +201,13 @@ def exact_sum(x: jax.Array, axis: int = -1, resolution: float = 2.0 ** (-24)) ->
     return int_sum(q, axis).astype(jnp.float32) * resolution
 
 
-@jax.custom_batching.custom_vmap
-def _computed_once(a: jax.Array) -> jax.Array:
+def _copy_rows(a: jax.Array) -> jax.Array:
     """a, copied by a scatter along its leading axis (a fusion barrier on CPUs)."""
     index = jnp.arange(a.shape[0])
     return jnp.zeros_like(a).at[index].set(a, unique_indices=True)
+
+
+_computed_once = jax.custom_batching.custom_vmap(_copy_rows)
 
 
 @_computed_once.def_vmap
@@ -214,10 +216,7 @@ def _computed_once_vmap(axis_size: int, in_batched: list, a: jax.Array):
     # arena's contiguous block. JAX's batching of the unbatched form scatters along the
     # second axis with the arenas as a window dimension, so XLA transposes every array
     # first (the 500-robot step's largest thunks; docs/performance.md).
-    if not in_batched[0]:
-        return _computed_once(a), False
-    index = jnp.arange(axis_size)
-    return jnp.zeros_like(a).at[index].set(a, unique_indices=True), True
+    return (_copy_rows(a), True) if in_batched[0] else (_computed_once(a), False)
 
 
 def materialise(*arrays: jax.Array) -> jax.Array | tuple[jax.Array, ...]:

@@ -299,7 +299,6 @@ def _episode_source(source: str, setting: str | None, run: int, seed: int | None
     import jax
 
     from . import presets, results
-    from .config import PARAM_NAMES, Params
     from .sim import run_key
     if not isinstance(run, int) or run < 0:
         raise ValueError(f"--run {run!r} is out of range: allowed an integer >= 0")
@@ -323,7 +322,7 @@ def _episode_source(source: str, setting: str | None, run: int, seed: int | None
             raise ValueError(f"--run {run}: {folder} holds runs {have[0]}..{have[-1]} of "
                              f"setting {label}" if have else f"no runs of {label}")
         row = rows.iloc[0]
-        params = Params(**{k: float(row[k]) for k in PARAM_NAMES})
+        params = results.row_params(row)
         key_of = (int(row["seed"]), int(row["setting"]), run)
         return (res.config, params, run_key(*key_of),
                 f"{folder} setting {label}, run {run} (key: seed {key_of[0]}, setting "

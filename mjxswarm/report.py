@@ -183,13 +183,14 @@ def render_html(folder: str | Path, gif: Path | None = None) -> str:
 def _episode_setting(res: Any) -> tuple[str, Any, int]:
     """(label, Params, setting id for the key) of the episode to draw: the first setting of
     a sweep, the chosen setting of a tuning run."""
+    from . import results
     from .config import PARAM_NAMES, Params
     if res.kind == "pso" and res.best:
         c = res.best["chosen"]
         setting = int(res.best["final_seeds"]["setting"])
         return c["label"], Params(**{k: c["params"][k] for k in PARAM_NAMES}), setting
     row = res.runs.iloc[0]
-    return str(row["label"]), Params(**{k: float(row[k]) for k in PARAM_NAMES}), int(row["setting"])
+    return str(row["label"]), results.row_params(row), int(row["setting"])
 
 
 def _gif_caption(res: Any) -> str:

@@ -24,7 +24,7 @@ import pandas as pd
 
 from . import io as mio
 from .metrics import PAPER_METRICS
-from .config import FUNCTION_FIELDS, Config
+from .config import FUNCTION_FIELDS, PARAM_NAMES, Config, Params
 
 __all__ = ["Results", "load", "table_metadata", "config_changes", "SCHEMA_VERSION"]
 
@@ -79,6 +79,12 @@ def _config_from(meta: dict, manifest: dict, where: Path) -> Config:
     # a user's function (Config.response, .modulation) is stored by name only: not rebuilt
     known = {f.name for f in dataclasses.fields(Config)} - set(FUNCTION_FIELDS)
     return Config(**{k: v for k, v in cfg.items() if k in known})
+
+
+def row_params(row: Any) -> Params:
+    """The Params of one row of a run table (runs.parquet, final.parquet: every Params
+    field is a column)."""
+    return Params(**{k: float(row[k]) for k in PARAM_NAMES})
 
 
 def load(path: str | os.PathLike) -> Results:
