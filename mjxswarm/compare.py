@@ -85,6 +85,15 @@ def paired(a: pd.DataFrame, b: pd.DataFrame, metrics: Sequence[str], level: floa
                                        "sd", "ci_low", "ci_high"])
 
 
+def identical_runs(table: pd.DataFrame) -> bool:
+    """Whether every paired difference of `paired`'s table is exactly zero (each row's mean
+    and sd of the differences 0: the two folders hold the same values)."""
+    if table.empty:
+        return False
+    sd = table["sd"].fillna(0.0)
+    return bool(((table["diff"] == 0) & (sd == 0)).all())
+
+
 def config_differences(a: Config, b: Config) -> dict:
     """{field: (value in A, value in B)} for every Config field that differs."""
     import dataclasses
@@ -169,6 +178,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     unpaired = len(ra.runs) + len(rb.runs) - 2 * int(table.groupby("label")["pairs"].first().sum())
     if unpaired:
         print(f"note: {unpaired} runs have no partner in the other folder and are left out")
+    if ra.path.resolve() == rb.path.resolve():
+        print("note: A and B are the same folder: every difference below is zero by construction")
+    elif identical_runs(table):
+        print("note: every paired run has the same values in A and B (the metrics compared): "
+              "the differences below are exactly zero")
     print()
     header = f"{'setting':10s} {'metric':20s} {'pairs':>5s} {'A':>9s} {'B':>9s} {'B - A':>9s}  95 % t-interval"
     print(header)

@@ -487,7 +487,9 @@ def test_demo_prints_compile_and_progress():
 
 # ---- 7. compare, report -------------------------------------------------------------------
 
-INTERVAL_SWEEP = SWEEP.replace("n_robots = 2", "n_robots = 2\ncamera = \"interval\"")
+# B: the interval camera in a smaller arena (at 2 robots and 2 s the camera alone changes
+# no metric, which the zero-difference note would report)
+INTERVAL_SWEEP = SWEEP.replace("n_robots = 2", "n_robots = 2\ncamera = \"interval\"\narena_size = 1.0")
 
 def test_compare_two_folders_prints_paired_differences_and_writes_a_figure(sweep_dir, tmp_path,
                                                                           capsys):
@@ -497,11 +499,13 @@ def test_compare_two_folders_prints_paired_differences_and_writes_a_figure(sweep
     b = tmp_path / "b" / "prov"
     assert compare.main([str(a), str(b), "-o", str(tmp_path / "cmp.svg")]) == 0
     out = capsys.readouterr().out
-    assert "Config: camera: 'occlusion' in A, 'interval' in B" in out
+    assert "Config: arena_size: 1.6 in A, 1.0 in B; camera: 'occlusion' in A, 'interval' in B" in out
     ra, rb = results.load(a), results.load(b)
     t = compare.paired(ra.runs, rb.runs, ["tasks_per_min"])
     d = (rb.runs.tasks_per_min - ra.runs.tasks_per_min).to_numpy()[:3]   # setting a, runs 0-2
     row = t.set_index("label").loc["a"]
+    t2 = compare.paired(ra.runs, rb.runs, ["one_minus_d_per_n"]).set_index("label").loc["a"]
+    assert t2["diff"] != 0 and t2["sd"] > 0           # the two folders differ
     assert row["pairs"] == 3 and row["diff"] == pytest.approx(d.mean())
     lo, hi = tables.t_ci(d)
     assert (row["ci_low"], row["ci_high"]) == pytest.approx((lo, hi), nan_ok=True)
@@ -510,6 +514,13 @@ def test_compare_two_folders_prints_paired_differences_and_writes_a_figure(sweep
     # a folder against itself: differences are zero, intervals [0, 0]
     same = compare.paired(ra.runs, ra.runs, ["tasks_per_min"])
     assert (same["diff"] == 0).all() and (same["ci_low"] == 0).all()
+    assert "note: A and B are the same folder" not in out and "exactly zero" not in out
+    assert compare.main([str(a), str(a), "-o", str(tmp_path / "self.svg")]) == 0
+    assert "note: A and B are the same folder" in capsys.readouterr().out
+    import shutil
+    shutil.copytree(a, tmp_path / "copy")          # same values in another folder
+    assert compare.main([str(a), str(tmp_path / "copy"), "-o", str(tmp_path / "copy.svg")]) == 0
+    assert "the differences below are exactly zero" in capsys.readouterr().out
     assert compare.main([str(a), str(tmp_path / "nowhere")]) == 2
 
 
