@@ -12,7 +12,9 @@ so the results are not the model's (`outputs = first's`: no). A real reuse would
 them with a skin and refilter each step, doing more work than this, never less: these rows
 are an upper bound on what any table reuse could give. K = 1 is the model's own program
 run through the same blocks (its outputs equal the plan's, bit for bit). The episode's
-steps must be a multiple of every K. --plan replaces Plan fields in every grid row (with
+steps must be a multiple of every K. --part robots holds only the robot grid's tables
+(IR, radio, contacts, the events' robots) for a block and builds the camera's every step,
+--part camera the other way round: how the saving splits between them. --plan replaces Plan fields in every grid row (with
 capacities below what runs need, `benchmarks/capacity_bound.py`'s, the rows bound both
 savings at once). The first grid row, `the plan`, is the plan's program as it is.
 
@@ -36,9 +38,26 @@ from mjxswarm import execution, neighbours, sim  # noqa: E402
 from bench_scaling import config_for  # noqa: E402
 
 
+def _fresh_part(find, part: str, held):
+    """The `find` a block's steps call: its tables `held` (part "all"), or held with the
+    camera's (part "robots": the robot grid's held, the camera's built every step) or the
+    robot grid's (part "camera") built again from the step's own state."""
+    if part == "all":
+        return lambda *a, **kw: held
+
+    def fresh(*a, **kw):
+        now = find(*a, **kw)
+        if part == "robots":
+            return held._replace(cam_events=now.cam_events, cam_robots=now.cam_robots,
+                                 overflow=held.overflow + now.overflow)
+        return now._replace(cam_events=held.cam_events, cam_robots=held.cam_robots)
+    return fresh
+
+
 @contextlib.contextmanager
-def tables_every(k: int):
-    """While tracing: sim.run_from as blocks of k steps sharing one `neighbours.find`."""
+def tables_every(k: int, part: str = "all"):
+    """While tracing: sim.run_from as blocks of k steps sharing one `neighbours.find`
+    (or only its robot grid's or its camera's tables: `part`)."""
     run_from, find = sim.run_from, neighbours.find
 
     def blocks(config, params, state, unroll=None, length=None):
@@ -50,7 +69,7 @@ def tables_every(k: int):
 
             def body(s, _):
                 return sim.step(config, params, s)[0], None
-            neighbours.find = lambda *a, **kw: near     # the step reads this block's tables
+            neighbours.find = _fresh_part(find, part, near)   # the step reads this block's tables
             try:
                 return jax.lax.scan(body, state, None, length=k)[0], None
             finally:
@@ -70,6 +89,9 @@ def main(argv=None) -> None:
                     help="steps per table build, one variant each")
     ap.add_argument("--plan", default="", help="Plan FIELD=VALUE,... replaced in every grid "
                     "variant (as plan_ab.py's variants; e.g. capacity_bound.py's small ones)")
+    ap.add_argument("--part", choices=("all", "robots", "camera"), default="all",
+                    help="which tables a block holds: all (default), the robot grid's (IR, "
+                    "radio, contacts, events; the camera's built every step) or the camera's")
     plan_ab.arguments(ap, 3)
     ap.set_defaults(horizon=6.4)
     a = ap.parse_args(argv)
@@ -86,8 +108,11 @@ def main(argv=None) -> None:
     names = {k: f"tables every {k} step{'s' if k > 1 else ''}" + (" (bound)" if k > 1 else "")
              for k in a.every}
     variants = {"the plan": fields, **{name: fields for name in names.values()}}
-    traced = {name: functools.partial(tables_every, k) for k, name in names.items()}
-    plan_ab.run(ap, a, variants, traced, dict(every=a.every, plan_fields=fields))
+    if a.part != "all":
+        names = {k: v.replace("tables", f"{a.part} tables") for k, v in names.items()}
+        variants = {"the plan": fields, **{name: fields for name in names.values()}}
+    traced = {name: functools.partial(tables_every, k, a.part) for k, name in names.items()}
+    plan_ab.run(ap, a, variants, traced, dict(every=a.every, plan_fields=fields, part=a.part))
 
 
 if __name__ == "__main__":
