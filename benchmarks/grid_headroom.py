@@ -98,9 +98,12 @@ def main(argv=None) -> None:
         plan = plan.replace(near_candidates=a.near_candidates)
     lay = neighbours.layout(config, plan)
     grids = {"robots (IR, contacts, events; 2 x 2)": (lay.robots, "robots"),
-             "radio (3 x 3)": (lay.radio, "robots"),
-             "camera events (3 x 3)": (lay.camera_events, "events"),
-             "camera robots (3 x 3)": (lay.camera_robots, "robots")}
+             "radio (3 x 3)": (lay.radio, "robots")}
+    if lay.camera_merged:   # Plan.camera_grid "merged" (the CPU plan's): one cell list
+        grids["camera events and robots (3 x 3)"] = (lay.camera_events, "both")
+    else:
+        grids["camera events (3 x 3)"] = (lay.camera_events, "events")
+        grids["camera robots (3 x 3)"] = (lay.camera_robots, "robots")
     largest = {k: [] for k in grids}          # each step's largest window row
     mean = {k: [] for k in grids}
     radio = []                                # each step's most robots within reach
@@ -127,7 +130,8 @@ def main(argv=None) -> None:
             by_source["respawn (finishing beyond respawn_keep)"] += int(np.maximum(
                 np.asarray(out.trajectory.completed) - lay.respawn_keep, 0).sum())
             for t in range(poses.shape[0]):
-                objects = {"robots": poses[t, :, :2], "events": events[t]}
+                objects = {"robots": poses[t, :, :2], "events": events[t],
+                           "both": np.concatenate([events[t], poses[t, :, :2]])}
                 for k, (grid, what) in grids.items():
                     occ = row_occupancy(grid, objects[what])
                     largest[k].append(int(occ.max()))

@@ -51,6 +51,13 @@ platform's default plan is fixed, so a platform's results do not change.
                 the density, neighbours._capacity).
     camera_candidates  objects in view kept per robot by the grid camera (0: 16; plan_for
                 sets 24 on CPUs).
+    camera_grid  "separate": the grid camera's events and robots in two cell lists (two
+                sorts, each window row sized for its own kind); "merged": both in one
+                cell list (one sort, window rows pooling both kinds' slack: fewer slots).
+                The same camera readings unless a table overflows (the masks do not depend
+                on the candidates' order). plan_for sets "merged" on CPUs, where it ran
+                the 500-robot step about 5 % faster (docs/performance.md "Session of
+                2026-12-18 (fourth)"); GPUs keep "separate" until "merged" is timed on one.
     radio_candidates  robots within comm_reach kept per robot for reception (0: 16).
     near_candidates  robots within IR reach kept per robot for IR and the contact passes
                 (0: not compacted, every robot of the 2 x 2 cells, twice their window
@@ -93,6 +100,7 @@ if TYPE_CHECKING:
 REDUCTIONS = ("native", "chains")
 CAMERAS = ("xla", "kernel")
 NEIGHBOURS = ("all_pairs", "grid")
+CAMERA_GRIDS = ("separate", "merged")
 RNGS = ("jax", "unrolled")
 LAYOUTS = ("batch_major", "batch_minor")
 # Smallest robot count per arena for which plan_for picks the neighbour grid (measured on
@@ -185,6 +193,7 @@ class Plan:
     neighbours: str = "all_pairs"
     cell_capacity: int = 0
     camera_candidates: int = 0
+    camera_grid: str = "separate"
     radio_candidates: int = 0
     near_candidates: int = 0
     respawn_slots: int = 0
@@ -204,6 +213,9 @@ class Plan:
             raise ValueError(f"Plan.layout={self.layout!r} is not allowed: one of {LAYOUTS}")
         if self.rng not in RNGS:
             raise ValueError(f"Plan.rng={self.rng!r} is not allowed: one of {RNGS}")
+        if self.camera_grid not in CAMERA_GRIDS:
+            raise ValueError(f"Plan.camera_grid={self.camera_grid!r} is not allowed: one of "
+                             f"{CAMERA_GRIDS}")
         if self.neighbours not in NEIGHBOURS:
             raise ValueError(f"Plan.neighbours={self.neighbours!r} is not allowed: one of "
                              f"{NEIGHBOURS}")
@@ -256,6 +268,7 @@ def plan_for(config: Config, batch: int, devices: int = 1, platform: str | None 
         unroll=4 if gpu and large else 1,
         neighbours="grid" if grid else "all_pairs",
         camera_candidates=CAMERA_CANDIDATES_CPU if platform == "cpu" else 0,
+        camera_grid="merged" if platform == "cpu" else "separate",
         near_candidates=NEAR_CANDIDATES_CPU if platform == "cpu" else 0,
         rng="unrolled" if platform == "cpu" else "jax",
         # the all-pairs step only (the grid path's camera and IR have their own forms)

@@ -125,11 +125,16 @@ class Layout(NamedTuple):
     robots: Grid            # IR, contacts, events, respawn clearance: 2 x 2 windows
     radio: Grid             # the same cells, 3 x 3 windows (reception)
     radio_keep: int         # robots within the radio's reach kept per robot
-    camera_robots: Grid | None
-    camera_events: Grid | None
+    camera_robots: Grid | None   # None with a merged camera grid
+    camera_events: Grid | None   # the camera's events, or (merged) its events and robots
     camera_keep: int        # nearest objects in view kept per robot
     respawn_keep: int       # events finishing in a step tested for clearance
     near_keep: int          # robots within IR reach kept per robot (0: the whole window)
+
+    @property
+    def camera_merged(self) -> bool:
+        """Whether the camera's events and robots share one cell list (Plan.camera_grid)."""
+        return self.camera_events is not None and self.camera_robots is None
 
 
 def ir_reach(config: Config) -> float:
@@ -155,9 +160,13 @@ def layout(config: Config, plan: Plan) -> Layout:
         # the view's bounding box (`_view_corner`) fits in 3 x 3 cells of half its width
         g = make_grid(extent, (config.camera_range + 3 * max(config.event_radius,
                                                              config.robot_radius)) / 2, 1)
-        cam_e = _sized(g, config.n_events, extent, plan.cell_capacity, 3)
-        cam_r = _sized(g, config.n_robots, extent, plan.cell_capacity, 3)
-        slots = 3 * (cam_e.capacity + cam_r.capacity)
+        if plan.camera_grid == "merged":   # events first, then robots: one list
+            cam_e = _sized(g, config.n_events + config.n_robots, extent, plan.cell_capacity, 3)
+            slots = 3 * cam_e.capacity
+        else:
+            cam_e = _sized(g, config.n_events, extent, plan.cell_capacity, 3)
+            cam_r = _sized(g, config.n_robots, extent, plan.cell_capacity, 3)
+            slots = 3 * (cam_e.capacity + cam_r.capacity)
         keep = min(slots, plan.camera_candidates or 16)
     radio_keep = min(3 * radio.capacity, plan.radio_candidates or 16)
     respawn = min(config.n_events, plan.respawn_slots or max(16, -(-config.n_events // 32)))
@@ -177,7 +186,10 @@ def signature(config: Config, plan: Plan) -> str | None:
     parts = [f"cell {lay.robots.cell:.6g} m", f"robots {lay.robots.capacity}",
              f"radio {lay.radio.capacity} kept {lay.radio_keep}",
              f"near kept {lay.near_keep or 'all'}", f"respawn {lay.respawn_keep}"]
-    if lay.camera_events is not None:
+    if lay.camera_merged:
+        parts.append(f"camera cell {lay.camera_events.cell:.6g} m, events and robots "
+                     f"{lay.camera_events.capacity}, kept {lay.camera_keep}")
+    elif lay.camera_events is not None:
         parts.append(f"camera cell {lay.camera_events.cell:.6g} m, events "
                      f"{lay.camera_events.capacity}, robots {lay.camera_robots.capacity}, "
                      f"kept {lay.camera_keep}")
@@ -368,8 +380,9 @@ class Neighbours(NamedTuple):
     #                             or (R, near_keep) those within `near_reach`
     events: jax.Array           # (M, 2 cap) robots within half a cell of each event
     table: Table                # the robot grid (for the respawn's clearance)
-    cam_events: Block | None    # (R, Ke) camera candidates: events
-    cam_robots: Block | None    # (R, Kr) camera candidates: robots
+    cam_events: Block | None    # (R, Ke) camera candidates: events (merged camera grid:
+    #                             (R, K) events and robots, robot i as index M + i)
+    cam_robots: Block | None    # (R, Kr) camera candidates: robots (None when merged)
     overflow: jax.Array         # () int32 dropped entries of this step's tables
     layout: Layout              # static
 
@@ -458,7 +471,13 @@ def find(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array) -> 
     if lay.near_keep:   # after the sum above, so that without it the program is as before
         lost = lost + jnp.sum(beyond)
     cam_e = cam_r = None
-    if lay.camera_events is not None:
+    if lay.camera_merged:
+        both = jnp.concatenate([events_xy, xy], axis=0)                        # (M + R, 2)
+        tb = build(lay.camera_events, both)
+        corner = _view_corner(config, lay.camera_events, pose)
+        cam_e = _camera_block(lay.camera_events, tb, both, corner)
+        lost = lost + overflow(lay.camera_events, tb)
+    elif lay.camera_events is not None:
         te = build(lay.camera_events, events_xy)
         tr = build(lay.camera_robots, xy)
         corner = _view_corner(config, lay.camera_events, pose)
@@ -610,19 +629,19 @@ def first_bits(masks: list[jax.Array], keep: int) -> tuple[jax.Array, jax.Array]
 
 def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Array,
                  events_colour: jax.Array, cand_e: Block,
-                 cand_r: Block) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+                 cand_r: Block | None) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
     """`camera.arena_camera_masks` from the camera candidates: ((lo, hi) each (R, C),
     dropped (R,) int32, each robot's objects in view beyond the `camera_keep` kept; a
-    view with none dropped is exact).
+    view with none dropped is exact). cand_r None: cand_e holds events and robots (a
+    merged camera grid, robot i as index M + i).
 
     A cheap test (`_in_view`: a superset of the objects that cover a pixel) over the
     candidates, the first `camera_keep` passing it kept (`first_bits`), and the exact
     camera among those: objects that cover no pixel can neither show nor hide anything.
     An object beyond the kept ones is counted even where the exact test would not have
-    kept it (counted too often, never too rarely)."""
+    kept it (counted too often, never too rarely). The masks do not depend on the order
+    of the kept objects (occlusion compares depth keys; the ORs are exact in any order)."""
     m, r = events_xy.shape[0], pose.shape[0]
-    ke, kr = cand_e.index.shape[1], cand_r.index.shape[1]
-    k = ke + kr
     # computed once on CPUs: else each candidate's entry redoes the cosine and sine
     c, s = materialise(jnp.cos(pose[:, 2:3]), jnp.sin(pose[:, 2:3]))
 
@@ -630,21 +649,47 @@ def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Ar
         fwd, left, dist2, _, _, _ = _camera.circles_seen_from(
             config, pose[:, 0:1], pose[:, 1:2], c, s, block.x, block.y, radius)
         return _in_view(config, fwd, left, dist2, radius) & real
-    slot, dropped = first_bits(
-        [rough(cand_e, np.float32(config.event_radius), cand_e.index < m),
-         rough(cand_r, np.float32(config.robot_radius),
-               (cand_r.index < r) & (cand_r.index != jnp.arange(r)[:, None]))],
-        lay.camera_keep)                                                         # (R, L)
-    event = slot < ke
-    robot = (slot >= ke) & (slot < k)
+    if cand_r is None:
+        k = cand_e.index.shape[1]
+        is_event = cand_e.index < m
+        radius = jnp.where(is_event, np.float32(config.event_radius),
+                           np.float32(config.robot_radius))
+        real = (cand_e.index < m + r) & (cand_e.index != (m + jnp.arange(r))[:, None])
+        slot, dropped = first_bits([rough(cand_e, radius, real)], lay.camera_keep)   # (R, L)
+        rows = jnp.arange(r, dtype=jnp.int32)[:, None]
 
-    rows = jnp.arange(r, dtype=jnp.int32)[:, None]
+        def take(name, fill):   # flat gathers: take_along_axis's index pairs cost more on CPUs
+            v = getattr(cand_e, name).reshape(-1)[rows * k + jnp.minimum(slot, k - 1)]
+            return jnp.where(slot < k, v, fill)
+        sx, sy, obj = take("x", FAR), take("y", FAR), take("index", m + r)
+        event, robot = obj < m, (obj >= m) & (obj < m + r)
+    else:
+        ke, kr = cand_e.index.shape[1], cand_r.index.shape[1]
+        slot, dropped = first_bits(
+            [rough(cand_e, np.float32(config.event_radius), cand_e.index < m),
+             rough(cand_r, np.float32(config.robot_radius),
+                   (cand_r.index < r) & (cand_r.index != jnp.arange(r)[:, None]))],
+            lay.camera_keep)                                                     # (R, L)
+        event = slot < ke
+        robot = (slot >= ke) & (slot < ke + kr)
+        rows = jnp.arange(r, dtype=jnp.int32)[:, None]
 
-    def take(name, fill):   # flat gathers: take_along_axis's index pairs cost more on CPUs
-        e = getattr(cand_e, name).reshape(-1)[rows * ke + jnp.minimum(slot, ke - 1)]
-        o = getattr(cand_r, name).reshape(-1)[rows * kr + jnp.clip(slot - ke, 0, kr - 1)]
-        return jnp.where(event, e, jnp.where(robot, o, fill))
-    sx, sy, obj = take("x", FAR), take("y", FAR), take("index", m)
+        def take(name, fill):   # flat gathers: take_along_axis's index pairs cost more on CPUs
+            e = getattr(cand_e, name).reshape(-1)[rows * ke + jnp.minimum(slot, ke - 1)]
+            o = getattr(cand_r, name).reshape(-1)[rows * kr + jnp.clip(slot - ke, 0, kr - 1)]
+            return jnp.where(event, e, jnp.where(robot, o, fill))
+        sx, sy, obj = take("x", FAR), take("y", FAR), take("index", m)
+    return _kept_masks(config, pose, c, s, events_colour, sx, sy, obj, event, robot), \
+        dropped.astype(jnp.int32)
+
+
+def _kept_masks(config: Config, pose: jax.Array, c: jax.Array, s: jax.Array,
+                events_colour: jax.Array, sx: jax.Array, sy: jax.Array, obj: jax.Array,
+                event: jax.Array, robot: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The exact camera's (lo, hi) masks (R, C) among each robot's kept objects (R, L):
+    positions sx, sy (m), obj the event's index where `event`, robot marks kept robots
+    (neither: an empty slot)."""
+    m = events_colour.shape[0]
     radius = jnp.where(event, np.float32(config.event_radius), np.float32(config.robot_radius))
     top = jnp.where(event, np.float32(config.event_height), np.float32(config.robot_height))
     label = jnp.where(event, _pad(jnp.asarray(events_colour, jnp.int32), -1)[
@@ -665,7 +710,7 @@ def camera_masks(config: Config, lay: Layout, pose: jax.Array, events_xy: jax.Ar
         hidden = chain_or(jnp.where(nearer, word[..., None, :], ZERO), axis=-1)
         visible = word & ~hidden
         out.append(chain_or(jnp.where(colour, visible[..., None, :], ZERO), axis=-1))
-    return (out[0], out[1]), dropped.astype(jnp.int32)
+    return out[0], out[1]
 
 
 # ---------------------------------------------------------------- act and physics

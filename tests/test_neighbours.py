@@ -26,8 +26,9 @@ CONFIG = mx.Config(n_robots=N_ROBOTS, n_events=N_EVENTS, arena_size=ARENA, camer
 # the robots within IR reach compacted (as the CPU plan does) to fewer slots than the window's
 GRID = mx.plan_for(CONFIG, 1, platform="cpu").replace(neighbours="grid", cell_capacity=32,
                                                       camera_candidates=48, near_candidates=24)
-# the GPU plan's form: IR and contacts over every robot of the 2 x 2 cells' window
-WHOLE = GRID.replace(near_candidates=0)
+# the GPU plan's form: IR and contacts over every robot of the 2 x 2 cells' window, the
+# camera's events and robots in two cell lists (GRID: one, as the CPU plan)
+WHOLE = GRID.replace(near_candidates=0, camera_grid="separate")
 
 
 def _scenes(seed: int, count: int, config=CONFIG, crowd: float = 0.5):
@@ -38,7 +39,7 @@ def _scenes(seed: int, count: int, config=CONFIG, crowd: float = 0.5):
     r, m = config.n_robots, config.n_events
     half = config.arena_size / 2
     limit = half - config.robot_radius
-    lay = neighbours.layout(config, GRID)
+    lay = neighbours.layout(config, WHOLE)        # the cells are the same in either form
     out = []
     for _ in range(count):
         xy = rng.uniform(-limit, limit, (r, 2))
@@ -224,12 +225,13 @@ def test_rows_of_bits_are_the_rows_of_the_whole_draw(rng):
 
 
 @pytest.mark.slow
-def test_whole_run_on_the_grid_equals_all_pairs_and_reports_no_overflow():
+@pytest.mark.parametrize("camera_grid", ["merged", "separate"])
+def test_whole_run_on_the_grid_equals_all_pairs_and_reports_no_overflow(camera_grid):
     # 30 robots, 10 steps, every preset family: public (comms), adaptive, specialised
     names = ["fig3a", "fig5a", "fig7a", "fig9a"]
     all_pairs = GRID.replace(neighbours="all_pairs")
     a = mx.simulate(CONFIG, names, runs=1, seed=3, plan=all_pairs)
-    g = mx.simulate(CONFIG, names, runs=1, seed=3, plan=GRID)
+    g = mx.simulate(CONFIG, names, runs=1, seed=3, plan=GRID.replace(camera_grid=camera_grid))
     assert "neighbour_overflow" not in a.columns
     assert (g["neighbour_overflow"] == 0).all()
     for col in a.columns:
@@ -435,6 +437,11 @@ def test_plans_keep_24_camera_candidates_on_cpus_and_16_elsewhere():
     on_cpu, on_gpu = (neighbours.signature(big, mx.plan_for(big, 2, platform=p))
                       for p in ("cpu", "gpu"))
     assert "kept 24" in on_cpu and "kept 16" in on_gpu and on_cpu != on_gpu
+    # one cell list for the camera's events and robots on CPUs, two elsewhere
+    assert cpu.camera_merged and not gpu.camera_merged and gpu.camera_robots is not None
+    assert "events and robots" in on_cpu and "events and robots" not in on_gpu
+    with pytest.raises(ValueError, match="camera_grid"):
+        mx.Plan(camera_grid="one")
     assert neighbours.signature(mx.Config(), mx.plan_for(mx.Config(), 2, platform="cpu")) is None
 
 
@@ -521,12 +528,14 @@ def test_headroom_recount_matches_the_grid_overflow():
     spec = importlib.util.spec_from_file_location("grid_headroom", path)
     headroom = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(headroom)
-    lay = neighbours.layout(CONFIG, GRID.replace(cell_capacity=2))
+    lay = neighbours.layout(CONFIG, WHOLE.replace(cell_capacity=2))
+    merged = neighbours.layout(CONFIG, GRID.replace(cell_capacity=2)).camera_events
     pose, ev, _ = _scenes(11, 6, crowd=0.7)
     counted = 0
     for p, e in zip(np.asarray(pose), np.asarray(ev)):
         for grid, xy in ((lay.robots, p[:, :2]), (lay.radio, p[:, :2]),
-                         (lay.camera_events, e), (lay.camera_robots, p[:, :2])):
+                         (lay.camera_events, e), (lay.camera_robots, p[:, :2]),
+                         (merged, np.concatenate([e, p[:, :2]]))):
             occ = headroom.row_occupancy(grid, xy)
             want = int(neighbours.overflow(grid, neighbours.build(grid, jnp.asarray(xy))))
             assert int(np.maximum(occ - grid.capacity, 0).sum()) == want

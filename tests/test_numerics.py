@@ -28,7 +28,7 @@ def test_default_plans_follow_platform_devices_and_per_device_batch():
                             rng="unrolled", layout="batch_minor",
                             camera_candidates=execution.CAMERA_CANDIDATES_CPU,
                             near_candidates=execution.NEAR_CANDIDATES_CPU,
-                            xla_options=execution.CPU_XLA_OPTIONS)
+                            camera_grid="merged", xla_options=execution.CPU_XLA_OPTIONS)
     assert GPU_FORM == Plan(reductions="chains", materialise=False, camera="xla", unroll=1)
     big = plan_for(c, 65536, 1, "gpu")
     assert (big.camera, big.unroll) == ("kernel", 4)
