@@ -487,6 +487,19 @@ def test_usage_errors_are_one_line(capsys):
     assert err.count("\n") == 1 and "--runs" in err
 
 
+def _as_from_a_terminal(args, **kw) -> subprocess.Popen:
+    """Popen(args, **kw) with SIGINT not ignored in the child, as in a terminal: a test
+    run launched in the background (`nohup ... &`) inherits SIGINT ignored, which exec
+    keeps (and Python then leaves it ignored), so the Ctrl-C these tests send would never
+    reach the command. A handler in this process is reset to the default at exec instead
+    (no preexec_fn: forking a multithreaded JAX process to run Python code can deadlock)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(args, **kw)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _wait_for(path_glob, proc, n=1, timeout=120):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and proc.poll() is None:
@@ -505,9 +518,9 @@ def test_sweep_cli_ends_cleanly_on_sigterm_and_ctrl_c_and_resumes(reference, tmp
     env = {**ENV, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "cache"),
            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
     chunks = tmp_path / "tiny" / "chunks"
-    p = subprocess.Popen([sys.executable, "-m", "mjxswarm.sweep", str(slow), "--out",
-                          str(tmp_path), "--chunk-size", "1", "--quiet"], env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = _as_from_a_terminal([sys.executable, "-m", "mjxswarm.sweep", str(slow), "--out",
+                             str(tmp_path), "--chunk-size", "1", "--quiet"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for(lambda: list(chunks.glob("chunk_*.parquet")), p, 2)
     p.send_signal(sig)
     out, err = p.communicate(timeout=120)
@@ -654,9 +667,9 @@ def test_pso_cli_ends_cleanly_on_sigterm_and_ctrl_c_and_resumes(pso_done, tmp_pa
     tmp, _ = pso_done
     path = _pso_file(tmp_path, iterations=40)
     ckpt = tmp_path / "ptiny" / "checkpoint.npz"
-    p = subprocess.Popen([sys.executable, "-m", "mjxswarm.pso", str(path), "--out",
-                          str(tmp_path), "--quiet"], env=ENV, cwd=REPO,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = _as_from_a_terminal([sys.executable, "-m", "mjxswarm.pso", str(path), "--out",
+                             str(tmp_path), "--quiet"], env=ENV, cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for(lambda: [ckpt] if ckpt.exists() else [], p)
     p.send_signal(sig)
     out, err = p.communicate(timeout=120)
