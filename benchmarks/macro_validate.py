@@ -10,7 +10,7 @@ the model's one constant (Options.loss_rate) on FIT_SETTINGS only (--fit), and w
 
 and prints the tables and target checks as Markdown (for docs/macroscopic.md).
 
-    nice python benchmarks/macro_validate.py [--fit]
+    nice python benchmarks/macro_validate.py [--fit] [--no-figures] [--out FILE.csv]
 """
 from __future__ import annotations
 
@@ -177,6 +177,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fit", action="store_true", help="refit Options.loss_rate on FIT_SETTINGS")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--out", type=Path, default=DATA / "macro_validation.csv",
+                    help="the validation table (CSV; default benchmarks/data/macro_validation.csv, "
+                         "the committed record)")
     a = ap.parse_args(argv)
     options = macro.FITTED
     if a.fit:
@@ -190,9 +193,10 @@ def main(argv=None) -> int:
         if (DATA / f"macro_sim_{part}.csv").exists():
             tabs[part] = predict_table(part, options)
     all_t = pd.concat(tabs.values())
-    tmp = DATA / "macro_validation.csv.tmp"
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = a.out.with_name(a.out.name + ".tmp")
     all_t.to_csv(tmp, index_label="label")
-    os.replace(tmp, DATA / "macro_validation.csv")
+    os.replace(tmp, a.out)
     for part, t in tabs.items():
         print(f"\n### {part}\n")
         print(md_table(t))

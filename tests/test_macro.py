@@ -211,7 +211,7 @@ def test_trajectory_is_a_distribution_over_time():
 
 
 @pytest.mark.slow
-def test_validation_table_meets_its_stated_errors():
+def test_validation_table_meets_its_stated_errors(tmp_path):
     """The full validation (benchmarks/macro_validate.py) on the cached tables meets the
     issue's targets on the paper's 18 settings, seed 0 and the hold-out seed 1: fixed
     thresholds (fig3a-f) within 10 %, the others within 20 %, Spearman >= 0.8."""
@@ -219,9 +219,11 @@ def test_validation_table_meets_its_stated_errors():
     import sys
     from scipy.stats import spearmanr
     root = Path(__file__).resolve().parent.parent
-    subprocess.run([sys.executable, str(root / "benchmarks" / "macro_validate.py"), "--no-figures"],
-                   check=True, cwd=root, capture_output=True)
-    t = pd.read_csv(DATA / "macro_validation.csv")
+    # written beside the test, not over the committed record in benchmarks/data
+    out = tmp_path / "macro_validation.csv"
+    subprocess.run([sys.executable, str(root / "benchmarks" / "macro_validate.py"), "--no-figures",
+                    "--out", str(out)], check=True, cwd=root, capture_output=True)
+    t = pd.read_csv(out)
     for part in ("paper_default", "paper_default_seed1"):
         sub = t[t.part == part]
         assert len(sub) == 18
