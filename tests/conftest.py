@@ -27,12 +27,14 @@ if os.environ.get("MJXSWARM_TEST_CACHE", "1") != "0":
 # turns the test flags off, MJXSWARM_TEST_XLA_LEVEL=1 or 2 picks another level): most of
 # the suite's time is XLA compiling small simulator programs, and level 0 compiles them
 # with about half the CPU time of level 1 (the whole suite's CPU 1,323 -> 871 s, the 2-core
-# CPU under the same load, 2026-12-17). Every test passes at level 0 but three that compare
-# two programs bit for bit (GPU against CPU forms, the neighbour grid against all pairs):
+# CPU under the same load, 2026-12-17). Every test passes at level 0 but those that compare
+# two programs bit for bit (GPU against CPU forms, the neighbour grid against all pairs,
+# two batch sizes, the unrolled episode loop):
 # without XLA's optimising passes the two programs round differently in the last bit, so
 # they are marked `xla_optimised` and run in a pytest process of their own at level 1, as
-# before (pytest_pyfunc_call below). tests/test_guard.py computes its table in a process
-# without any test flag, as users' programs are compiled. Processes the tests start get
+# before (pytest_pyfunc_call below). tests/test_guard.py computes its table, and the held-out
+# claims test its report, in a process without any test flag, as users' programs are
+# compiled (`users_env`): they compare with numbers measured outside the tests. Processes the tests start get
 # the flags too (MJXSWARM_TEST_XLA_FLAGS, for the tests that set XLA_FLAGS themselves).
 # Where a CUDA plugin of JAX is installed (a GPU machine) the flags stay off: they would
 # reach the GPU compiler too, and the `gpu` tests time and compare what users compile.
@@ -162,6 +164,16 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         files.setdefault(item.path.name, len(files))
     items.sort(key=lambda item: (-FILE_COST.get(item.path.name, 0), files[item.path.name]))
+
+
+def users_env() -> dict:
+    """This process's environment without the session's test XLA flags: for a process that
+    must compile as users' programs are (a result compared with a number measured
+    outside the tests: the guard table, docs/fidelity.md's agreement counts)."""
+    env = dict(os.environ)
+    test_flags = env.get("MJXSWARM_TEST_XLA_FLAGS", "").split()
+    env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split() if f not in test_flags)
+    return env
 
 
 # Tests marked `xla_optimised` compare two programs bit for bit, which holds only where XLA

@@ -46,14 +46,11 @@ def _write(df: pd.DataFrame) -> None:
 def _table_at_default_optimisation(tmp_path) -> pd.DataFrame:
     """`_table()` in a fresh process compiled as users' programs are: without the test
     session's faster-compiling XLA flags (tests/conftest.py), which change last bits."""
-    import os
     import subprocess
-    env = dict(os.environ)
-    flags = env.get("XLA_FLAGS", "").split()
-    test_flags = env.get("MJXSWARM_TEST_XLA_FLAGS", "").split()
-    env["XLA_FLAGS"] = " ".join(f for f in flags if f not in test_flags)
+
+    from conftest import users_env
     out = tmp_path / "guard.parquet"
-    subprocess.run([sys.executable, __file__, "--parquet", str(out)], env=env, check=True,
+    subprocess.run([sys.executable, __file__, "--parquet", str(out)], env=users_env(), check=True,
                    timeout=600)
     return pd.read_parquet(out)
 

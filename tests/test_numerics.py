@@ -206,6 +206,7 @@ def test_whole_run_gpu_forms_equal_cpu_forms():
 
 
 @pytest.mark.slow   # long (issue 15: the default suite within 6 min)
+@pytest.mark.xla_optimised   # two programs (unrolled and not) bit for bit
 def test_unrolled_episode_loop_gives_the_same_run():
     # GPUs run the episode's scan 4 steps per iteration for large batches (Plan.unroll);
     # the run must not change (here 313 steps: not a multiple of 4)

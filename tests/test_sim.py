@@ -198,6 +198,7 @@ def test_metrics_with_no_task_count_n_as_one():
 
 
 @pytest.mark.slow   # long (issue 15: the default suite within 6 min)
+@pytest.mark.xla_optimised   # two programs (batch 74 and 3) bit for bit
 def test_full_episodes_do_not_depend_on_batch_size():
     """Whole 180 s default runs give the same bits alone as inside a larger, odd-sized
     batch (XLA vectorises differently per batch shape; float sums are order-fixed so
