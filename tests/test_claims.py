@@ -148,7 +148,7 @@ def test_claims_cli_on_the_paper_sweep(tmp_path):
 
 
 # docs/fidelity.md "The shipped models on held-out seeds": Config.calibrated() on seed 3
-# (measured again 2026-12-18: 14, 26 there were the runs before issue 15's refactor)
+# (measured again 2026-12-18: 14, 26 there were the runs before git 662fb34 changed them)
 CALIBRATED_SEED3_AGREE, CALIBRATED_SEED3_SAME = 13, 27
 
 

@@ -1,6 +1,9 @@
 """Guard of the architecture refactor (issue 15): a fixed-seed mini-sweep of all 18 paper
-settings on the CPU, for the default Config and for Config.reference(), must give the run
-table stored in tests/data/guard_runs.csv bit for bit (every metric of every run).
+settings on the CPU, for the default Config, Config.reference() and Config.calibrated(),
+must give the run table stored in tests/data/guard_runs.csv bit for bit (every metric of
+every run). The calibrated rows were added on 2026-12-18 (git 662fb34, a CPU-plan change
+said to give the same bits, had changed the calibrated model's runs unseen: the wheel
+slip's arithmetic is fused differently; docs/fidelity.md); the other rows did not change.
 
 The table was written before `sim.step` was restructured (git 87b89c8 on main); regenerate
 it only for a change that is meant to change results, with
@@ -30,7 +33,8 @@ def _table() -> pd.DataFrame:
     params = Params.stack([presets.PRESETS[n].params for n in names])
     parts = []
     for model, config in (("default", Config(horizon_s=HORIZON_S)),
-                          ("reference", Config.reference(horizon_s=HORIZON_S))):
+                          ("reference", Config.reference(horizon_s=HORIZON_S)),
+                          ("calibrated", Config.calibrated(horizon_s=HORIZON_S))):
         df = simulate(config, params, runs=RUNS, seed=SEED, labels=names)
         df.insert(0, "model", model)
         parts.append(df)
@@ -63,7 +67,7 @@ def test_run_table_unchanged(tmp_path):
     stored = pd.read_csv(DATA)
     got = _table_at_default_optimisation(tmp_path)
     assert list(got.columns) == list(stored.columns)
-    assert len(got) == len(stored) == 2 * 18 * RUNS
+    assert len(got) == len(stored) == 3 * 18 * RUNS
     # the guard is only worth something where runs do things: most settings process events
     per_setting = stored.groupby(["model", "label"]).tasks.sum()
     assert (per_setting > 0).mean() > 0.8, per_setting
