@@ -15,7 +15,6 @@ and prints the tables and target checks as Markdown (for docs/macroscopic.md).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ from macro_simtable import DATA, TRACE_SETTINGS, grid_params  # noqa: E402
 
 from mjxswarm import macro, presets  # noqa: E402
 from mjxswarm.config import Config, Params  # noqa: E402
+from mjxswarm.io import atomic_write_text  # noqa: E402
 
 # The fit uses these two grid settings only (not among the paper's 18).
 FIT_SETTINGS = ("theta=4,n=inf", "theta=6,n=10")
@@ -193,10 +193,7 @@ def main(argv=None) -> int:
         if (DATA / f"macro_sim_{part}.csv").exists():
             tabs[part] = predict_table(part, options)
     all_t = pd.concat(tabs.values())
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = a.out.with_name(a.out.name + ".tmp")
-    all_t.to_csv(tmp, index_label="label")
-    os.replace(tmp, a.out)
+    atomic_write_text(a.out, all_t.to_csv(index_label="label"))
     for part, t in tabs.items():
         print(f"\n### {part}\n")
         print(md_table(t))

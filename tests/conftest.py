@@ -187,10 +187,9 @@ def pytest_pyfunc_call(pyfuncitem):
     import sys
 
     import pytest
-    env = {k: v for k, v in os.environ.items()
+    env = {k: v for k, v in users_env().items()
            if not k.startswith("PYTEST_XDIST") and k != "MJXSWARM_TEST_CPU_REPORT"}
     env["MJXSWARM_TEST_XLA_LEVEL"] = "1"
-    env["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "").replace(TEST_XLA_FLAGS, "").strip()
     cmd = [sys.executable, "-m", "pytest", pyfuncitem.nodeid, "-o", "addopts=", "-p", "no:cacheprovider",
            "-q", "-rs"]
     run = subprocess.run(cmd, cwd=pyfuncitem.config.rootpath, env=env, capture_output=True, text=True)
