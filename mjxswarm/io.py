@@ -376,6 +376,7 @@ def cli_failure(error: BaseException, saved: str) -> int:
 
 
 _terminate_requested = False
+_interrupt_requested = False
 
 
 class sigterm_raises:
@@ -384,42 +385,64 @@ class sigterm_raises:
     Outside the main thread it does nothing.
 
     Python swallows an exception raised where it cannot propagate (a garbage-collector
-    callback, a `__del__`, a weakref finaliser: JAX runs its own at gc time), so the
-    handler also records the signal: `check_terminated()` at each unit of work (a sweep's
-    chunk, a PSO iteration) raises it again, and the block's end raises it if nothing did,
-    so a swallowed SIGTERM still ends the command with 143 at the next boundary."""
+    callback, a `__del__`, a weakref finaliser: JAX runs its own at gc time) and prints it
+    as "Exception ignored in ... Traceback". A signal's exception can land there: SIGTERM's
+    `Terminated`, or Ctrl-C's KeyboardInterrupt, which would then be lost and the command
+    run on. So within the block such a swallowed `Terminated` or KeyboardInterrupt is
+    recorded instead of printed (`sys.unraisablehook`; every other unraisable exception
+    goes to the hook that was there before), `check_terminated()` at each unit of work (a
+    sweep's chunk, a PSO iteration) raises it again, and the block's end raises it if
+    nothing did: the command still ends with 143 or 130, its one line and no traceback."""
 
     def __enter__(self):
         import signal
         import threading
-        global _terminate_requested
-        self._old = None
-        _terminate_requested = False
+        global _terminate_requested, _interrupt_requested
+        self._old = self._old_hook = None
+        _terminate_requested = _interrupt_requested = False
         if threading.current_thread() is threading.main_thread():
             def handler(signum, frame):
                 global _terminate_requested
                 _terminate_requested = True
                 raise Terminated()
             self._old = signal.signal(signal.SIGTERM, handler)
+            self._old_hook = previous = sys.unraisablehook
+
+            def hook(unraisable):
+                global _terminate_requested, _interrupt_requested
+                if isinstance(unraisable.exc_value, Terminated):
+                    _terminate_requested = True
+                elif isinstance(unraisable.exc_value, KeyboardInterrupt):
+                    _interrupt_requested = True
+                else:
+                    previous(unraisable)
+            sys.unraisablehook = hook
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        global _terminate_requested
+        global _terminate_requested, _interrupt_requested
         if self._old is not None:
             import signal
             signal.signal(signal.SIGTERM, self._old)
-        pending, _terminate_requested = _terminate_requested, False
-        if pending and exc_type is None:
-            raise Terminated()
+            sys.unraisablehook = self._old_hook
+        terminate, interrupt = _terminate_requested, _interrupt_requested
+        _terminate_requested = _interrupt_requested = False
+        if exc_type is None:
+            if terminate:
+                raise Terminated()
+            if interrupt:
+                raise KeyboardInterrupt()
         return False
 
 
 def check_terminated() -> None:
     """Raise `Terminated` if SIGTERM arrived inside `sigterm_raises` and its exception
-    was swallowed on the way (see there); a no-op otherwise. Called between units of
-    work, never inside traced code."""
+    was swallowed on the way, KeyboardInterrupt if a Ctrl-C's was (see there); a no-op
+    otherwise. Called between units of work, never inside traced code."""
     if _terminate_requested:
         raise Terminated()
+    if _interrupt_requested:
+        raise KeyboardInterrupt()
 
 
 class plain_warnings:

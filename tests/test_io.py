@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 
 import numpy as np
 import pandas as pd
@@ -42,40 +43,58 @@ def test_manifest_says_what_made_a_result():
     assert m["extra_key"] == 1 and m["devices"]
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
-def test_sigterm_swallowed_in_a_gc_callback_still_ends_the_command():
-    """A SIGTERM whose `Terminated` lands inside a garbage-collector callback (JAX runs one)
-    is swallowed by Python; the command must still end with it at its next unit of work
-    (`check_terminated`), or at the block's end, not run on to a clean exit 0."""
+@pytest.mark.parametrize("signame, raised", [("SIGTERM", mio.Terminated),
+                                              ("SIGINT", KeyboardInterrupt)])
+def test_signal_swallowed_in_a_gc_callback_still_ends_the_command_without_a_traceback(
+        signame, raised):
+    """A SIGTERM's `Terminated` or a Ctrl-C's KeyboardInterrupt that lands inside a
+    garbage-collector callback (JAX runs one) is swallowed by Python, which would print it
+    as "Exception ignored ... Traceback" and, for Ctrl-C, run on. The command must still end
+    with it at its next unit of work (`check_terminated`), or at the block's end, and print
+    no traceback; other exceptions Python swallows still reach the hook in place before."""
     import gc
     import signal
 
-    seen = []
+    sig = getattr(signal, signame)
+    seen, reported = [], []
 
     def callback(phase, info):
         if phase == "start" and not seen:
             seen.append(phase)
-            os.kill(os.getpid(), signal.SIGTERM)
+            os.kill(os.getpid(), sig)
             sum(range(1000))   # Python work inside the callback: the handler runs here
 
-    old = signal.getsignal(signal.SIGTERM)
+    class Broken:
+        def __del__(self):
+            raise ValueError("not a signal")
+
+    old, old_int = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    old_hook = sys.unraisablehook
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # as in a terminal
+    sys.unraisablehook = reported.append                         # what Python would print
     gc.callbacks.append(callback)
     try:
-        with pytest.raises(mio.Terminated):
+        with pytest.raises(raised):
             with mio.sigterm_raises():
-                gc.collect()          # Terminated raised and swallowed in the callback
-                assert seen == ["start"]
+                gc.collect()          # raised and swallowed in the callback
+                assert seen == ["start"] and reported == []
                 mio.check_terminated()
                 pytest.fail("check_terminated did not raise")   # pragma: no cover
         seen.clear()
-        with pytest.raises(mio.Terminated):   # nothing checked: the block's end raises
+        with pytest.raises(raised):   # nothing checked: the block's end raises
             with mio.sigterm_raises():
                 gc.collect()
-        with mio.sigterm_raises():            # no signal: nothing raised, state reset
+        assert reported == []         # neither swallowed signal was printed
+        with mio.sigterm_raises():    # no signal: nothing raised, state reset
             mio.check_terminated()
+            Broken()                  # any other swallowed exception is still reported
+        assert [type(r.exc_value) for r in reported] == [ValueError]
     finally:
         gc.callbacks.remove(callback)
+        sys.unraisablehook = old_hook
+        signal.signal(signal.SIGINT, old_int)
     assert signal.getsignal(signal.SIGTERM) == old   # the handler is put back
+    assert sys.unraisablehook is old_hook
 
 
 def test_plain_warnings_print_the_package_s_warnings_as_one_line():
