@@ -325,7 +325,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"{out / 'calibration.json'} exists: pass --overwrite to replace it, "
                              "or choose another --out")
         out.mkdir(parents=True, exist_ok=True)
-        result = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True))
+        with io.sigterm_raises():
+            result = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True))
+    except (KeyboardInterrupt, io.Terminated) as e:
+        return io.cli_failure(e, "nothing is saved (the calibration keeps no checkpoint)",
+                              how="rerun to start it over")
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

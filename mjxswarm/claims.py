@@ -44,6 +44,7 @@ import numpy as np
 import pandas as pd
 
 from . import host
+from . import io as mio
 from .config import CALIBRATED_PARAMS, PARAM_NAMES
 
 __all__ = ["Claim", "CLAIMS", "KINDS", "ALPHA", "EQUIVALENCE_MARGIN", "STRONG_EFFECT",
@@ -436,6 +437,39 @@ def model_params(model: str, changes: Mapping | None = None) -> dict:
     return out
 
 
+def _run_or_resume(msweep, sw, folder: Path, model: str, quiet: bool) -> None:
+    """Run sweep `sw` into `folder`, continuing the finished chunks of an unfinished run
+    there (an interrupted report: rerunning the command goes on where it stopped). An
+    unfinished run of the sweep made otherwise (another seed, model, runs, ...) is refused
+    rather than discarded or mixed in; one whose plan is damaged is started over."""
+    chunks = sorted((folder / "chunks").glob("chunk_*.parquet"))
+    resume = (folder / "chunks" / "plan.json").is_file()
+    if not quiet:
+        what = (f"resuming sweep {sw.name} ({len(chunks)} finished chunk file(s) there)" if resume
+                else f"running sweep {sw.name}")
+        print(f"claims: {what} ({sw.n_settings} settings x {sw.runs} runs, {model} model, seed "
+              f"{sw.seed}) into {folder}", flush=True)
+    try:
+        msweep.run(sw, folder.parent, quiet=True, resume=resume)
+    except msweep.SweepError as e:
+        if getattr(e, "damaged", False):   # its chunks cannot be trusted to belong
+            if not quiet:
+                print(f"claims: {folder / 'chunks' / 'plan.json'} is damaged; starting sweep "
+                      f"{sw.name} over", flush=True)
+            try:
+                msweep.run(sw, folder.parent, quiet=True)
+            except msweep.SweepError as again:   # another writer holds the folder, ...
+                raise ValueError(str(again)) from None
+            return
+        changed = getattr(e, "changed", None)
+        if changed is None:                  # another writer holds the folder, ...
+            raise ValueError(str(e)) from None
+        raise ValueError(
+            f"{folder} holds an unfinished run of sweep {sw.name} made otherwise than asked "
+            f"({changed}); pass another RESULTS folder, or --model/--seed/--runs as that run "
+            "had them, or delete the folder to start it over") from None
+
+
 def load_results(results: Path, names: Sequence[str], *, run_missing: bool = True,
                  runs: int | None = None, seed: int | None = None, model: str = "default",
                  config_changes: Mapping | None = None, param_changes: Mapping | None = None,
@@ -466,10 +500,7 @@ def load_results(results: Path, names: Sequence[str], *, run_missing: bool = Tru
         if not path.is_file():
             if not run_missing:
                 continue
-            if not quiet:
-                print(f"claims: running sweep {name} ({sw.n_settings} settings x {sw.runs} runs, "
-                      f"{model} model, seed {sw.seed}) into {folders[name]}", flush=True)
-            msweep.run(sw, folders[name].parent, quiet=True)
+            _run_or_resume(msweep, sw, folders[name], model, quiet)
         else:
             manifest = folders[name] / "manifest.json"
             if manifest.is_file():
@@ -646,8 +677,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.boot < 10:
         p.error(f"--boot {a.boot}: allowed an integer >= 10")
     try:
-        res = run(a.results, out=a.out, run_missing=not a.no_run, runs=a.runs, seed=a.seed,
-                  model=a.model, n_boot=a.boot, quiet=a.quiet)
+        with mio.sigterm_raises():
+            res = run(a.results, out=a.out, run_missing=not a.no_run, runs=a.runs, seed=a.seed,
+                      model=a.model, n_boot=a.boot, quiet=a.quiet)
+    except (KeyboardInterrupt, mio.Terminated) as e:
+        return mio.cli_failure(e, "the finished sweeps and their finished chunks are saved",
+                               how="rerun the same command to continue")
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -357,15 +357,16 @@ class Terminated(BaseException):
     KeyboardInterrupt it unwinds through every `finally`, so atomic writes clean up."""
 
 
-def cli_failure(error: BaseException, saved: str) -> int:
+def cli_failure(error: BaseException, saved: str,
+                how: str = "rerun with --resume to continue") -> int:
     """Print the one line a command-line tool ends with on `error` and return its exit
-    status: 130 on Ctrl-C, 143 on SIGTERM (`saved` says what is kept for --resume), 2 for
-    an unwritable output path (OSError) or any refused input or state."""
+    status: 130 on Ctrl-C, 143 on SIGTERM (`saved` says what is kept, `how` how to go on),
+    2 for an unwritable output path (OSError) or any refused input or state."""
     if isinstance(error, KeyboardInterrupt):
-        print(f"\ninterrupted: {saved}; rerun with --resume to continue", file=sys.stderr)
+        print(f"\ninterrupted: {saved}; {how}", file=sys.stderr)
         return 130
     if isinstance(error, Terminated):
-        print(f"terminated: {saved}; rerun with --resume to continue", file=sys.stderr)
+        print(f"terminated: {saved}; {how}", file=sys.stderr)
         return 143
     if isinstance(error, OSError):   # unwritable, missing or odd output paths
         where = f" {error.filename}" if error.filename else ""

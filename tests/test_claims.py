@@ -169,3 +169,65 @@ def test_claims_of_the_calibrated_model_on_a_held_out_seed(tmp_path):
     df = pd.read_csv(tmp_path / "claims" / "claims.csv")
     both = (df.verdict != "n/a") & (df.verdict_original != "n/a")
     assert int((df.verdict[both] == df.verdict_original[both]).sum()) >= CALIBRATED_SEED3_SAME
+
+
+def _claims_sweep(name, runs, seed, changes):
+    """The sweep claims.load_results runs for `name` (default model, `changes`)."""
+    import dataclasses
+    sw = sweep.load(sweep.resolve_file(name), runs=runs, seed=seed)
+    return dataclasses.replace(sw, config=claims.model_config(sw.config, "default", changes))
+
+
+def test_an_interrupted_report_resumes_its_sweeps_and_refuses_one_made_otherwise(
+        tmp_path, capsys):
+    """Rerunning an interrupted report goes on from the sweeps' finished chunks (the
+    same runs as an uninterrupted one); an unfinished sweep made with another seed is
+    refused in one message, its chunks left as they were, not discarded or mixed in."""
+    import json
+    import shutil
+    name, changes = "claims_robots3", {"horizon_s": 6.4}
+    folder = tmp_path / name
+    sweep.run(_claims_sweep(name, 2, 0, changes), tmp_path, chunk_size=1, quiet=True)
+    whole = pd.read_parquet(folder / "runs.parquet")
+    chunks = sorted((folder / "chunks").glob("chunk_*.parquet"))
+    assert len(chunks) == 6
+
+    def interrupt():   # what a run stopped after its fourth chunk leaves
+        for f in ("manifest.json", "runs.parquet", "summary.csv", "figure.png"):
+            (folder / f).unlink(missing_ok=True)
+        for c in sorted((folder / "chunks").glob("chunk_*.parquet"))[4:]:
+            c.unlink()
+
+    interrupt()
+    saved = tmp_path / "saved_chunks"
+    shutil.copytree(folder / "chunks", saved)
+    with pytest.raises(ValueError, match=r"unfinished run of sweep claims_robots3.*seed"):
+        claims.load_results(tmp_path, [name], runs=2, seed=1, config_changes=changes)
+    assert sorted(p.name for p in (folder / "chunks").iterdir()) == \
+        sorted(p.name for p in saved.iterdir())     # nothing discarded
+    capsys.readouterr()
+    got = claims.load_results(tmp_path, [name], runs=2, seed=0, config_changes=changes)[name]
+    assert "resuming sweep claims_robots3 (4 finished chunk file(s) there)" in capsys.readouterr().out
+    execution = json.loads((folder / "manifest.json").read_text())["execution"]
+    assert execution["chunks_resumed"] == 4 and execution["chunks_run"] == 2
+    pd.testing.assert_frame_equal(got, whole)
+
+
+def test_claims_cli_ends_on_sigterm_in_one_line_saying_how_to_go_on(tmp_path):
+    """SIGTERM while the report runs its sweeps: exit 143, one line, no traceback, and the
+    advice fits the command (rerun it: there is no --resume flag)."""
+    import signal
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "mjxswarm.claims", str(tmp_path), "--runs", "1"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    plan = tmp_path / "paper" / "chunks" / "plan.json"
+    deadline = time.monotonic() + 300
+    while not plan.exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert plan.exists(), "the report never started its first sweep"
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 143, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1] == ("terminated: the finished sweeps and their finished "
+                                           "chunks are saved; rerun the same command to continue")
