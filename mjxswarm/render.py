@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import atexit
 import functools
+import io
 import math
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -28,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import _gl
+from . import io as mio
 from .config import Config
 
 if TYPE_CHECKING:
@@ -246,26 +249,37 @@ def episode_video(config: Config, trajectory: Rollout | StepInfo, path: str | Pa
     if suffix not in (".gif", ".mp4"):
         raise ValueError(f"path={str(path)!r} has suffix {suffix!r}: allowed .gif or .mp4")
     frames = _frames(config, traj, int(size), int(every), fov_length)
+    # both forms are written whole or not at all: an interrupted or failed write leaves
+    # an earlier file of that name as it was (mjxswarm.io's temp-file-and-rename)
     if suffix == ".gif":
-        first = next(frames)
-        first.save(path, save_all=True, append_images=list(frames), duration=int(1000 / fps), loop=0)
-        return path
+        first, buf = next(frames), io.BytesIO()
+        first.save(buf, format="GIF", save_all=True, append_images=list(frames),
+                   duration=int(1000 / fps), loop=0)
+        return mio.atomic_write_bytes(path, buf.getvalue())
     ffmpeg = shutil.which("ffmpeg")
     if ffmpeg is None:
         raise ValueError(f"path={str(path)!r}: .mp4 needs ffmpeg on PATH (not found); allowed "
                          ".gif without it")
     h = int(size) + 16
     h_even, w_even = h + h % 2, int(size) + int(size) % 2     # H.264 wants even sizes
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-           "-s", f"{w_even}x{h_even}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", str(path)]
-    with subprocess.Popen(cmd, stdin=subprocess.PIPE) as proc:
-        for img in frames:
-            canvas = np.full((h_even, w_even, 3), 255, np.uint8)
-            canvas[:h, : int(size)] = np.asarray(img)
-            proc.stdin.write(canvas.tobytes())
-        proc.stdin.close()
-        if proc.wait() != 0:
-            raise RuntimeError(f"ffmpeg failed writing {path}")
+           "-s", f"{w_even}x{h_even}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p",
+           "-f", "mp4", str(tmp)]
+    try:
+        with subprocess.Popen(cmd, stdin=subprocess.PIPE) as proc:
+            for img in frames:
+                canvas = np.full((h_even, w_even, 3), 255, np.uint8)
+                canvas[:h, : int(size)] = np.asarray(img)
+                proc.stdin.write(canvas.tobytes())
+            proc.stdin.close()
+            if proc.wait() != 0:
+                raise RuntimeError(f"ffmpeg failed writing {path}")
+        os.chmod(tmp, mio.file_mode())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

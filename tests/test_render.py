@@ -151,6 +151,36 @@ def test_episode_video_mp4(tmp_path, monkeypatch):
         render.episode_video(c, ro, tmp_path / "run2.mp4")
 
 
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_an_interrupted_video_write_leaves_the_earlier_file_as_it_was(tmp_path, monkeypatch,
+                                                                     suffix):
+    """Ctrl-C while the frames are drawn: the file of that name keeps its old contents and
+    no partial or temporary file is left; the next write replaces it whole."""
+    import shutil
+    if suffix == ".mp4" and not shutil.which("ffmpeg"):
+        pytest.skip("ffmpeg not on PATH")
+    c = C.replace(horizon_s=3.2)                     # the GIF test's program: 50 steps
+    ro = mjxswarm.rollout(c, Params(), mjxswarm.run_key(0, 0, 0))
+    path = tmp_path / f"run{suffix}"
+    path.write_bytes(b"an earlier video")
+    drawn = render._frames
+
+    def interrupted(*a, **k):
+        for i, img in enumerate(drawn(*a, **k)):
+            if i == 3:
+                raise KeyboardInterrupt
+            yield img
+    monkeypatch.setattr(render, "_frames", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        render.episode_video(c, ro, path, size=96, every=5)
+    assert path.read_bytes() == b"an earlier video"
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+    monkeypatch.setattr(render, "_frames", drawn)
+    render.episode_video(c, ro, path, size=96, every=5)
+    assert path.stat().st_size > 1000 and path.read_bytes() != b"an earlier video"
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
 def test_render_command_line_writes_an_episode_gif(tmp_path, capsys):
     """`python -m mjxswarm.render PRESET --seconds S -o FILE` (here in-process; 3.2 s of
     the default Config: the program of the GIF test above)."""
