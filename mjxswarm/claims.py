@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
@@ -599,12 +598,6 @@ def _table(header, rows, markdown: bool) -> str:
     return "\n".join([line(header), line(["-" * w for w in widths]), *map(line, rows)])
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def run(results="results", *, out=None, run_missing: bool = True, runs: int | None = None,
         seed: int | None = None, model: str = "default", config_changes: Mapping | None = None,
         param_changes: Mapping | None = None, sweeps: Sequence[str] | None = None,
@@ -633,14 +626,10 @@ def run(results="results", *, out=None, run_missing: bool = True, runs: int | No
     out.mkdir(parents=True, exist_ok=True)
     both = ours.merge(orig[["id", "verdict", "robustness", "mean_a", "mean_b", "p"]],
                       on="id", suffixes=("", "_original"))
-    tmp = out / "claims.csv.tmp"
-    both.to_csv(tmp, index=False)
-    os.replace(tmp, out / "claims.csv")
-    tmp = out / "settings.csv.tmp"
-    settings.to_csv(tmp, index=False)
-    os.replace(tmp, out / "settings.csv")
-    _write_atomic(out / "claims.md", "# The paper's claims on our runs and on the original's\n\n"
-                  + md + "\n\n" + _legend() + "\n")
+    mio.atomic_write_text(out / "claims.csv", both.to_csv(index=False))
+    mio.atomic_write_text(out / "settings.csv", settings.to_csv(index=False))
+    mio.atomic_write_text(out / "claims.md", "# The paper's claims on our runs and on the "
+                          "original's\n\n" + md + "\n\n" + _legend() + "\n")
     return {"ours": ours, "original": orig, "settings": settings, "text": text, "out": out}
 
 

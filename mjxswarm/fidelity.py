@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 import tomllib
 from pathlib import Path
@@ -159,13 +158,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     table = sensitivity(reports, variants)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "sensitivity.csv.tmp"
-    table.to_csv(tmp, index=False)
-    os.replace(tmp, out / "sensitivity.csv")
+    mio.atomic_write_text(out / "sensitivity.csv", table.to_csv(index=False))
     md = format_markdown(table, variants[0].name)
-    tmp = out / "sensitivity.md.tmp"
-    tmp.write_text(md + "\n")
-    os.replace(tmp, out / "sensitivity.md")
+    mio.atomic_write_text(out / "sensitivity.md", md + "\n")
     print(md)
     print(f"\nwrote {out / 'sensitivity.csv'}, {out / 'sensitivity.md'}")
     return 0
