@@ -11,6 +11,7 @@ import time
 import jax
 
 from . import host, presets
+from . import io as mio
 from .config import Config
 from .metrics import PAPER_METRICS
 from ._progress import bar
@@ -19,6 +20,7 @@ from .budget import memory_budget, per_arena_bytes
 from .sweep.plan import auto_chunk_size
 
 
+@mio.one_line_on_signals("the demo writes no files", "rerun it to start over")
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m mjxswarm",

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from . import presets
+from . import io as mio
 from .config import Config, Params
 from .metrics import PAPER_METRICS
 from .sim import simulate
@@ -141,6 +142,7 @@ def difference_figure(table: pd.DataFrame, metrics: Sequence[str], *, title: str
     return fig
 
 
+@mio.one_line_on_signals("an earlier figure of that name is left as it was", "rerun it to start over")
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m mjxswarm.compare A B [--metrics M,...] [-o FILE] [--format FMT]`."""
     from . import plots, results, tables

@@ -446,6 +446,25 @@ def check_terminated() -> None:
         raise KeyboardInterrupt()
 
 
+def one_line_on_signals(saved: str, how: str):
+    """Decorator for a command line's `main(argv) -> int`: Ctrl-C and SIGTERM end it with
+    `cli_failure`'s one line (130 / 143, `saved` and `how` as there) instead of a
+    traceback or an abrupt kill. For the short commands; the long ones (sweep, PSO,
+    reports) handle them where they know what is saved."""
+    import functools
+
+    def wrap(main):
+        @functools.wraps(main)
+        def run(argv=None) -> int:
+            try:
+                with sigterm_raises():
+                    return main(argv)
+            except (KeyboardInterrupt, Terminated) as e:
+                return cli_failure(e, saved, how)
+        return run
+    return wrap
+
+
 class plain_warnings:
     """Command lines: print the package's own warnings (`SmallSampleWarning`,
     `FlatObjectiveWarning`, ...) as one line "warning: <message>" on stderr, without

@@ -368,6 +368,7 @@ def _episode_source(source: str, setting: str | None, run: int, seed: int | None
             f"setting {i}, run {run})")
 
 
+@mio.one_line_on_signals("an earlier file of that name is left as it was", "rerun it to start over")
 def main(argv: "Sequence[str] | None" = None) -> int:
     """`python -m mjxswarm.render SOURCE [--setting L] [--run R] --seconds 30 -o episode.gif`."""
     import argparse

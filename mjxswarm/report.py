@@ -222,6 +222,7 @@ def write(folder: str | Path, gif: bool = True) -> Path:
     return mio.atomic_write_text(folder / "report.html", render_html(folder, g))
 
 
+@mio.one_line_on_signals("an earlier report.html is left as it was", "rerun it to start over")
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m mjxswarm.report DIR [--no-gif]`."""
     p = argparse.ArgumentParser(prog="python -m mjxswarm.report",

@@ -108,3 +108,49 @@ def test_plain_warnings_print_the_package_s_warnings_as_one_line():
     assert ours == "\nwarning: too few runs\n"
     assert other.startswith("x.py:3: DeprecationWarning: old") and "f()" in other
     assert warnings.formatwarning is before
+
+
+@pytest.mark.parametrize("signame, code, word", [("SIGINT", 130, "interrupted"),
+                                                 ("SIGTERM", 143, "terminated")])
+def test_short_command_lines_end_on_ctrl_c_and_sigterm_in_one_line(signame, code, word,
+                                                                    capsys):
+    """`io.one_line_on_signals` (the demo, compare, render and report command lines): a
+    Ctrl-C or SIGTERM ends them with exit 130 / 143 and one line saying what is left, not
+    a traceback or a kill."""
+    import signal
+    import time
+    sig = getattr(signal, signame)
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)   # as in a terminal
+
+    @mio.one_line_on_signals("nothing", "rerun it")
+    def main(argv=None):
+        os.kill(os.getpid(), sig)
+        time.sleep(5)                                   # the signal lands here
+        return 0                                        # pragma: no cover
+    try:
+        assert main([]) == code
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+    err = capsys.readouterr().err
+    assert err.strip() == f"{word}: nothing; rerun it"
+
+
+
+def test_the_short_command_lines_say_what_a_ctrl_c_leaves(monkeypatch, capsys):
+    """Each of the demo, compare, render and report command lines, stopped by a Ctrl-C in
+    its work: exit 130 and its own one line."""
+    from mjxswarm import __main__ as demo, compare, render, report, results
+
+    def stop(*a, **k):
+        raise KeyboardInterrupt
+    cases = [(demo, "compile_evaluate", ["--runs", "1", "--seconds", "0.64"],
+              "the demo writes no files"),
+             (results, "load", ["a", "b"], "an earlier figure of that name is left"),
+             (render, "_episode_source", ["fig9a"], "an earlier file of that name is left"),
+             (report, "write", ["somewhere"], "an earlier report.html is left")]
+    for (where, name, argv, words), m in zip(cases, (demo, compare, render, report)):
+        monkeypatch.setattr(where, name, stop)
+        assert m.main(argv) == 130, m.__name__
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"interrupted: {words}") and "Traceback" not in err, err
+        monkeypatch.undo()
