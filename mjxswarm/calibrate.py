@@ -1,5 +1,5 @@
 """Calibration of the model's open choices against the original project's own runs:
-`python -m mjxswarm.calibrate [FILE] [--out DIR] [--seed S] [--runs N]`.
+`python -m mjxswarm.calibrate [FILE] [--out DIR] [--seed S] [--runs N] [--resume]`.
 
 The original code (Bromind/DIS) fixes most of what the paper's text leaves open
 (`Config.reference()`, docs/fidelity.md). What neither fixes is calibrated here with
@@ -24,7 +24,9 @@ iterations, final_candidates, final_evaluations). Each choice is decided first, 
 settings it applies to, with the searched fields at their defaults; then one PSO searches
 the continuous fields on every setting (`calibrate`). Writes OUT/calibration.json (each
 choice's losses, the best values, loss, settings agreeing, convergence), OUT/calibration.md
-and OUT/manifest.json.
+and OUT/manifest.json. Every objective call's losses go to OUT/evaluations.npz as they are
+computed (`Evaluations`), so an interrupted calibration continues with `--resume`, with the
+same result as an uninterrupted one.
 """
 from __future__ import annotations
 
@@ -34,8 +36,9 @@ import math
 import sys
 import time
 import tomllib
+from io import BytesIO
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -225,18 +228,109 @@ def _initial(spec: Mapping) -> np.ndarray:
                      for n, (lo, hi) in zip(spec["names"], spec["bounds"])])
 
 
+EVALUATIONS = "evaluations.npz"
+
+
+def fingerprint(spec: Mapping, seed: int, runs: int, labels: Sequence[str]) -> str:
+    """SHA-256 of what a calibration's losses depend on: the resolved file (model, Config,
+    search box, choices, PSO budget), seed, runs, the settings and the package version."""
+    import hashlib
+
+    from . import __version__
+    what = {k: spec[k] for k in ("model", "config", "names", "bounds", "choices", "pso")}
+    return hashlib.sha256(repr((sorted(what.items()), int(seed), int(runs), tuple(labels),
+                                __version__)).encode()).hexdigest()
+
+
+class Evaluations:
+    """Every objective call's losses so far, in order, saved after each call (atomically)
+    to OUT/evaluations.npz, so that an interrupted calibration can go on (`--resume`).
+
+    The calibration is deterministic (seeded PSO, fixed run keys), so a resumed run makes
+    the same calls in the same order: call i takes the saved losses of call i, bit for bit,
+    where it asks the same candidates in the same stage; from the first call not saved (or
+    one that differs) on, each is computed as the uninterrupted run computed it. So the
+    resumed result equals the uninterrupted one. The file holds its `fingerprint`;
+    another calibration's is refused, never mixed in."""
+
+    def __init__(self, path: str | Path | None, fingerprint: str,
+                 calls: Sequence[tuple[str, np.ndarray]] = ()):
+        self.path = None if path is None else Path(path)
+        self.fingerprint = fingerprint
+        self.calls = [(k, np.asarray(v, np.float64)) for k, v in calls]
+        self.kept = len(self.calls)     # calls loaded from an earlier run
+        self.reused = 0                 # calls of this run answered from them
+        self._next = 0
+
+    @classmethod
+    def load(cls, path: str | Path, fingerprint: str) -> "Evaluations":
+        """The saved calls at `path`; ValueError if damaged or another calibration's."""
+        import zipfile
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                saved = str(z["fingerprint"])
+                keys, sizes, losses = z["keys"], z["sizes"], z["losses"]
+            if keys.ndim != 1 or sizes.shape != keys.shape or sizes.sum() != losses.size \
+                    or (sizes < 1).any():
+                raise ValueError("keys, sizes and losses disagree")
+            ends = np.cumsum(sizes)
+            calls = [(str(k), losses[e - n:e]) for k, n, e in zip(keys, sizes, ends)]
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f"cannot --resume from {path}: it is damaged ({type(e).__name__}: "
+                             f"{e}); rerun without --resume to start over") from None
+        if saved != fingerprint:
+            raise ValueError(f"cannot --resume from {path}: it holds another calibration's "
+                             "evaluations (the file, --seed, --runs or the package version "
+                             "changed); rerun without --resume to start over, or pass "
+                             "another --out")
+        return cls(path, fingerprint, calls)
+
+    def loss(self, stage: str, values: Any, compute: Callable[[np.ndarray], Any]) -> np.ndarray:
+        """The next objective call: the saved losses if the saved call at this place asked
+        the same `values` (P, D) in the same `stage` (a key of its settings and overrides),
+        else compute(values) (P,), saved."""
+        values = np.atleast_2d(np.asarray(values, np.float64))
+        key = f"{stage}|{values.shape}|{values.tobytes().hex()}"
+        i, self._next = self._next, self._next + 1
+        if i < len(self.calls) and self.calls[i][0] == key:
+            self.reused += 1
+            return self.calls[i][1].copy()
+        losses = np.asarray(compute(values), np.float64)
+        del self.calls[i:]            # a replay that differs: what follows is not this run's
+        self.calls.append((key, losses.copy()))
+        if self.path is not None:
+            from . import io as mio
+            buf = BytesIO()
+            np.savez(buf, fingerprint=np.array(self.fingerprint),
+                     keys=np.array([k for k, _ in self.calls], dtype=str),
+                     sizes=np.array([v.size for _, v in self.calls], np.int64),
+                     losses=np.concatenate([v.ravel() for _, v in self.calls]))
+            mio.atomic_write_bytes(self.path, buf.getvalue())
+        return losses
+
+
+def _stage(labels: Sequence[str], overrides: Sequence) -> str:
+    return repr((tuple(labels), tuple((p, float(v), tuple(o)) for p, v, o in overrides)))
+
+
 def calibrate(spec: Mapping, *, seed: int | None = None, runs: int | None = None,
-              labels: Sequence[str] = PAPER_LABELS, progress=print) -> dict:
+              labels: Sequence[str] = PAPER_LABELS, progress=print,
+              evaluations: Evaluations | None = None) -> dict:
     """Two stages (module docstring): (1) each enumerated choice is decided on the settings
     it applies to alone (its labels; the loss is a mean over settings, so a choice that
     touches only some settings moves only their terms), with the searched fields at their
     Params defaults; (2) one PSO over the searched fields on every setting, with the chosen
     values. Returns {"choices": [per choice: the loss of each value, the chosen one],
     "chosen": {name: value}, "values", "loss", "settings_agree", "settings", "history",
-    "z", "evaluations", "seconds"}."""
+    "z", "evaluations", "seconds"}. evaluations: where each objective call's losses are
+    kept and looked up (`Evaluations`: saved to a file, an interrupted run resumes); by
+    default kept in memory only."""
     from .pso import minimize
     seed = spec["seed"] if seed is None else seed
     runs = spec["runs"] if runs is None else runs
+    if evaluations is None:
+        evaluations = Evaluations(None, fingerprint(spec, seed, runs, labels))
     names, config = spec["names"], spec["config"]
     lo = np.array([b[0] for b in spec["bounds"]])
     hi = np.array([b[1] for b in spec["bounds"]])
@@ -249,8 +343,9 @@ def calibrate(spec: Mapping, *, seed: int | None = None, runs: int | None = None
                  f"{', '.join(on)} ({runs} runs each, seed {seed}, {dict(zip(names, x0))})")
         losses = []
         for v in c.values:
-            losses.append(float(fidelity_loss(config, names, x0[None], seed=seed, runs=runs,
-                                              labels=on, overrides=overrides + [(c.param, v, on)])[0]))
+            trial = overrides + [(c.param, v, on)]
+            losses.append(float(evaluations.loss(_stage(on, trial), x0[None], lambda x: fidelity_loss(
+                config, names, x, seed=seed, runs=runs, labels=on, overrides=trial))[0]))
             progress(f"    {c.param} = {v:g}: loss {losses[-1]:.3f} ({time.perf_counter() - t0:.0f} s)")
         best = c.values[int(np.argmin(losses))]
         decided.append({"name": c.name, "param": c.param, "labels": list(on),
@@ -262,9 +357,11 @@ def calibrate(spec: Mapping, *, seed: int | None = None, runs: int | None = None
              f"(seed {seed}), choices {chosen or '(none)'}")
     t1 = time.perf_counter()
 
+    stage = _stage(labels, overrides)
+
     def f(x):
-        return fidelity_loss(config, names, x, seed=seed, runs=runs, labels=labels,
-                             overrides=overrides)
+        return evaluations.loss(stage, x, lambda v: fidelity_loss(
+            config, names, v, seed=seed, runs=runs, labels=labels, overrides=overrides))
 
     def cb(t, state):
         progress(f"    iteration {t + 1}/{spec['pso']['iterations']}: best loss "
@@ -302,6 +399,28 @@ def format_markdown(result: Mapping, spec: Mapping, seed: int, runs: int) -> str
     return "\n".join(lines)
 
 
+def _calibrate_into(out: Path, spec: Mapping, seed: int, runs: int, resume: bool) -> dict:
+    """calibrate(), its losses kept in OUT/evaluations.npz: continued with resume, else
+    started over (saying so if an unfinished run's are discarded)."""
+    store, fp = out / EVALUATIONS, fingerprint(spec, seed, runs, PAPER_LABELS)
+    if resume and store.is_file():
+        evaluations = Evaluations.load(store, fp)
+        print(f"resuming: {evaluations.kept} objective calls of the earlier run kept ({store})",
+              flush=True)
+    else:
+        if resume:
+            print(f"note: nothing to resume in {out}; starting from the beginning", flush=True)
+        elif store.is_file():
+            print(f"note: discarding the losses of an earlier, unfinished calibration in {out} "
+                  "(use --resume to continue one)", flush=True)
+        evaluations = Evaluations(store, fp)
+    result = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True),
+                       evaluations=evaluations)
+    if evaluations.reused:
+        print(f"({evaluations.reused} objective calls answered from {store})", flush=True)
+    return result
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from . import compile_cache, host, io
     from .files import sweeps_dir
@@ -311,25 +430,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, help="seed of the calibration runs (default: the file's)")
     p.add_argument("--runs", type=int, help="runs per setting (default: the file's)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing calibration.json")
+    p.add_argument("--resume", action="store_true",
+                   help=f"continue an interrupted calibration from OUT/{EVALUATIONS}")
     compile_cache.add_flag(p)
     a = p.parse_args(argv)
     host.use_cores_for(p)
     compile_cache.from_args(a)
+    out = Path(a.out)
+    saved = f"the losses computed so far are saved in {out / EVALUATIONS}"
     try:
         path = Path(a.file) if a.file else sweeps_dir() / "pso_calibrate.toml"
         spec = load_file(path)
         seed = spec["seed"] if a.seed is None else a.seed
         runs = spec["runs"] if a.runs is None else a.runs
-        out = Path(a.out)
         if (out / "calibration.json").exists() and not a.overwrite:
             raise ValueError(f"{out / 'calibration.json'} exists: pass --overwrite to replace it, "
                              "or choose another --out")
         out.mkdir(parents=True, exist_ok=True)
-        with io.sigterm_raises():
-            result = calibrate(spec, seed=seed, runs=runs, progress=lambda s: print(s, flush=True))
+        with io.output_lock(out, command="calibrate"), io.sigterm_raises():
+            result = _calibrate_into(out, spec, seed, runs, a.resume)
     except (KeyboardInterrupt, io.Terminated) as e:
-        return io.cli_failure(e, "nothing is saved (the calibration keeps no checkpoint)",
-                              how="rerun to start it over")
+        return io.cli_failure(e, saved)
+    except io.OutputLocked as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

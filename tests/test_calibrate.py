@@ -110,3 +110,81 @@ def test_cli_calibrates_a_tiny_file_and_writes_its_outputs(tmp_path):
     res = json.loads((tmp_path / "out" / "calibration.json").read_text())["result"]
     assert 0.0 <= res["values"]["wheel_slip"] <= 0.25 and res["choices"][0]["chosen"] in (25.0, 277.777)
     assert (tmp_path / "out" / "calibration.md").exists() and (tmp_path / "out" / "manifest.json").exists()
+
+
+def _fake_loss(calls, stop_after=None):
+    """A cheap deterministic stand-in for fidelity_loss (the machinery under test is the
+    store and the replay, not the simulation): counts its calls, and raises
+    KeyboardInterrupt on call `stop_after` + 1 as a Ctrl-C would."""
+    def loss(config, names, values, *, seed=1, runs=40, labels=(), overrides=(),
+             return_details=False, **kw):
+        if stop_after is not None and len(calls) == stop_after:
+            raise KeyboardInterrupt
+        calls.append(len(np.atleast_2d(values)))
+        v = np.atleast_2d(np.asarray(values, np.float64))
+        shift = sum(float(val) for _, val, _ in overrides) * 1e-3
+        out = ((v - 0.1) ** 2).sum(1) + shift + 0.01 * len(labels)
+        if not return_details:
+            return out
+        return out, {"agree": np.zeros(len(v), int),
+                     "z": {m: np.zeros((len(v), len(labels))) for m in calibrate.METRICS}}
+    return loss
+
+
+def test_an_interrupted_calibration_resumes_to_the_same_result_and_refuses_another(
+        tmp_path, monkeypatch):
+    """Ctrl-C part way: the losses computed so far are in evaluations.npz; resumed, the
+    calibration asks only the calls not made yet and ends with the uninterrupted run's
+    result exactly; another calibration's file (other seed) or a damaged one is refused."""
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY.replace("iterations = 1", "iterations = 4"))
+    spec = calibrate.load_file(f)
+    fp = calibrate.fingerprint(spec, 1, 3, calibrate.PAPER_LABELS)
+    quiet = lambda s: None
+
+    calls = []
+    monkeypatch.setattr(calibrate, "fidelity_loss", _fake_loss(calls))
+    whole = calibrate.calibrate(spec, progress=quiet)
+    n = len(calls)
+    assert n >= 6        # 2 choice values, 4 iterations, the details call
+
+    store = tmp_path / "evaluations.npz"
+    calls.clear()
+    monkeypatch.setattr(calibrate, "fidelity_loss", _fake_loss(calls, stop_after=4))
+    with pytest.raises(KeyboardInterrupt):
+        calibrate.calibrate(spec, progress=quiet, evaluations=calibrate.Evaluations(store, fp))
+    kept = calibrate.Evaluations.load(store, fp)
+    assert kept.kept == len(calls) == 4
+
+    calls.clear()
+    monkeypatch.setattr(calibrate, "fidelity_loss", _fake_loss(calls))
+    resumed = calibrate.calibrate(spec, progress=quiet, evaluations=kept)
+    assert len(calls) == n - 4 and kept.reused == 4
+    whole.pop("seconds"), resumed.pop("seconds")
+    assert resumed == whole
+
+    other = calibrate.fingerprint(spec, 2, 3, calibrate.PAPER_LABELS)
+    with pytest.raises(ValueError, match="another calibration's"):
+        calibrate.Evaluations.load(store, other)
+    store.write_bytes(store.read_bytes()[:40])
+    with pytest.raises(ValueError, match="damaged"):
+        calibrate.Evaluations.load(store, fp)
+
+
+def test_cli_resume_of_another_calibration_is_refused_in_one_line(tmp_path):
+    import subprocess
+    import sys
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    out = tmp_path / "out"
+    out.mkdir()
+    spec = calibrate.load_file(f)
+    ev = calibrate.Evaluations(out / calibrate.EVALUATIONS,
+                               calibrate.fingerprint(spec, 7, 3, calibrate.PAPER_LABELS))
+    ev.loss("stage", [[0.1]], lambda v: np.array([1.0]))      # one call saved
+    before = (out / calibrate.EVALUATIONS).read_bytes()
+    r = subprocess.run([sys.executable, "-m", "mjxswarm.calibrate", str(f), "--out", str(out),
+                        "--resume"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().startswith("error: cannot --resume from") and "Traceback" not in r.stderr
+    assert (out / calibrate.EVALUATIONS).read_bytes() == before
