@@ -31,6 +31,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     parser.add_argument("--camera", choices=("occlusion", "interval"), default="occlusion",
                         help="camera model (default occlusion)")
+    mio.one_line_parser_error(parser)
     args = parser.parse_args(argv)
     host.use_cores_for(parser)
     if args.runs < 1:

@@ -433,6 +433,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--resume", action="store_true",
                    help=f"continue an interrupted calibration from OUT/{EVALUATIONS}")
     compile_cache.add_flag(p)
+    io.one_line_parser_error(p)
     a = p.parse_args(argv)
     host.use_cores_for(p)
     compile_cache.from_args(a)

@@ -45,6 +45,7 @@ import pandas as pd
 from . import host
 from . import io as mio
 from .config import CALIBRATED_PARAMS, PARAM_NAMES
+from .tables import MIN_RUNS
 
 __all__ = ["Claim", "CLAIMS", "KINDS", "ALPHA", "EQUIVALENCE_MARGIN", "STRONG_EFFECT",
            "check_claim", "evaluate", "compare_settings", "load_results", "sweeps_needed",
@@ -310,7 +311,7 @@ def check_claim(claim: Claim, groups: Sequence, *, n_boot: int = 200, seed: int 
     if len(groups) != need:
         raise ValueError(f"claim {claim.id} compares {need} settings; got {len(groups)} groups")
     base = {"n_a": len(groups[0]), "n_b": len(groups[1])}
-    if min(len(g) for g in groups) < 3:
+    if min(len(g) for g in groups) < MIN_RUNS:
         return {**base, "verdict": "n/a", "robustness": np.nan, "p": np.nan}
     rng = np.random.default_rng(seed)
     point = _verdicts(claim, groups, rng, 1000)
@@ -643,6 +644,14 @@ def _legend() -> str:
             "project has no runs of that setting or metric.")
 
 
+def check_runs(parser, runs: int | None) -> None:
+    """A command line's --runs for sweeps the claims are tested on: a claim's test needs
+    MIN_RUNS runs of each setting, so fewer would give a report of "n/a" only."""
+    if runs is not None and runs < MIN_RUNS:
+        parser.error(f"--runs {runs}: allowed an integer >= {MIN_RUNS} (a claim's test needs "
+                     f"{MIN_RUNS} runs per setting)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m mjxswarm.claims",
@@ -661,10 +670,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "calibrate.CALIBRATED_PARAMS)")
     p.add_argument("--boot", type=int, default=200, help="bootstrap resamples for robustness (default 200)")
     p.add_argument("--quiet", action="store_true")
+    mio.one_line_parser_error(p)
     a = p.parse_args(argv)
     host.use_cores_for(p)
     if a.boot < 10:
         p.error(f"--boot {a.boot}: allowed an integer >= 10")
+    check_runs(p, a.runs)
     try:
         with mio.sigterm_raises():
             res = run(a.results, out=a.out, run_missing=not a.no_run, runs=a.runs, seed=a.seed,

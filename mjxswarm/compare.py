@@ -160,6 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="figure file (default compare.png; its suffix is replaced per --format)")
     p.add_argument("--format", default=None, metavar="FMT",
                    help="figure format(s): png, pdf, svg (default: the suffix of -o)")
+    mio.one_line_parser_error(p)
     args = p.parse_args(argv)
     try:
         ra, rb = results.load(args.a), results.load(args.b)

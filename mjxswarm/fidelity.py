@@ -131,7 +131,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--all-sweeps", action="store_true", help="also the claims_* sweeps (4 more per variant)")
     p.add_argument("--boot", type=int, default=200)
     compile_cache.add_flag(p)
+    mio.one_line_parser_error(p)
     a = p.parse_args(argv)
+    claims.check_runs(p, a.runs)
     host.use_cores_for(p)
     compile_cache.from_args(a)
     try:

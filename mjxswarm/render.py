@@ -410,6 +410,7 @@ def main(argv: "Sequence[str] | None" = None) -> int:
     p.add_argument("--fps", type=float, default=15.0, help="frames per second (default 15)")
     p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="physics backend (default planar, or the sweep file's)")
+    mio.one_line_parser_error(p)
     args = p.parse_args(argv)
     try:
         config, params, key, what = _episode_source(args.source, args.setting, args.run,

@@ -230,6 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                             "tuning output folder (offline, one file).")
     p.add_argument("folder", metavar="DIR")
     p.add_argument("--no-gif", action="store_true", help="no episode animation")
+    mio.one_line_parser_error(p)
     args = p.parse_args(argv)
     try:
         path = write(args.folder, gif=not args.no_gif)

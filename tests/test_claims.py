@@ -218,7 +218,7 @@ def test_claims_cli_ends_on_sigterm_in_one_line_saying_how_to_go_on(tmp_path):
     advice fits the command (rerun it: there is no --resume flag)."""
     import signal
     import time
-    p = subprocess.Popen([sys.executable, "-m", "mjxswarm.claims", str(tmp_path), "--runs", "1"],
+    p = subprocess.Popen([sys.executable, "-m", "mjxswarm.claims", str(tmp_path), "--runs", "3"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     plan = tmp_path / "paper" / "chunks" / "plan.json"
     deadline = time.monotonic() + 300

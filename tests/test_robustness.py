@@ -480,11 +480,24 @@ def test_bad_output_paths_are_one_line_exit_2(reference, tmp_path, capsys, make_
 
 
 def test_usage_errors_are_one_line(capsys):
-    with pytest.raises(SystemExit) as e:
-        sweep.main(["--runs", "zero"])
-    assert e.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--runs" in err
+    """Every command line: a bad flag is one line naming it, exit 2 (no usage block); the
+    reports refuse fewer runs than a claim's test needs."""
+    from mjxswarm import __main__ as demo, calibrate, claims, compare, fidelity, render, report
+    from mjxswarm.pso import __main__ as pso
+    cases = [(m.main, ["--bogus"], "--bogus") for m in (demo, calibrate, claims, fidelity, pso)]
+    cases += [(compare.main, ["a", "b", "--bogus"], "--bogus"),
+              (render.main, ["fig9a", "--bogus"], "--bogus"),
+              (report.main, ["somewhere", "--bogus"], "--bogus"),
+              (report.main, [], "required: DIR")]
+    cases += [(sweep.main, ["--runs", "zero"], "--runs"),
+              (claims.main, ["--runs", "2"], "--runs 2: allowed an integer >= 3"),
+              (fidelity.main, ["--runs", "1"], "--runs 1: allowed an integer >= 3")]
+    for main, argv, words in cases:
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2, (main.__module__, argv)
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("error: ") and words in err, err
 
 
 def _as_from_a_terminal(args, **kw) -> subprocess.Popen:
