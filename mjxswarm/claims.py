@@ -507,11 +507,16 @@ def load_results(results: Path, names: Sequence[str], *, run_missing: bool = Tru
                 made = json.loads(manifest.read_text()).get("sweep", {})
                 want = dataclasses.asdict(sw.config)
                 diff = sorted(k for k, v in made.get("config", {}).items() if want.get(k) != v)
-                if diff or (seed is not None and made.get("seed") != sw.seed):
+                what = [f"config fields {diff}"] if diff else []
+                if seed is not None and made.get("seed") != sw.seed:
+                    what.append(f"seed {made.get('seed')} there, {sw.seed} asked")
+                if runs is not None and made.get("runs") != sw.runs:
+                    what.append(f"runs {made.get('runs')} there, {sw.runs} asked")
+                if what:
                     raise ValueError(
                         f"{folders[name]} was made with other settings than asked "
-                        f"(config fields {diff}, seed {made.get('seed')} vs {sw.seed}); "
-                        "pass another RESULTS folder or --model/--seed to match it")
+                        f"({'; '.join(what)}); pass another RESULTS folder or "
+                        "--model/--seed/--runs to match it")
         df = pd.read_parquet(path)
         for k, v in set_params.items():
             if k not in df or not np.all(df[k].to_numpy(np.float32) == np.float32(v)):

@@ -211,6 +211,11 @@ def test_an_interrupted_report_resumes_its_sweeps_and_refuses_one_made_otherwise
     execution = json.loads((folder / "manifest.json").read_text())["execution"]
     assert execution["chunks_resumed"] == 4 and execution["chunks_run"] == 2
     pd.testing.assert_frame_equal(got, whole)
+    # the finished folder is read, not run again, and only for what it was made with
+    for kw, words in ((dict(runs=3, seed=0), "runs 2 there, 3 asked"),
+                      (dict(runs=2, seed=1), "seed 0 there, 1 asked")):
+        with pytest.raises(ValueError, match=words):
+            claims.load_results(tmp_path, [name], config_changes=changes, **kw)
 
 
 def test_claims_cli_ends_on_sigterm_in_one_line_saying_how_to_go_on(tmp_path):
