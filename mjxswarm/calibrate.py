@@ -435,6 +435,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     compile_cache.add_flag(p)
     io.one_line_parser_error(p)
     a = p.parse_args(argv)
+    if a.runs is not None and a.runs < 2:
+        p.error(f"--runs {a.runs}: allowed an integer >= 2 (a z-score needs a spread)")
     host.use_cores_for(p)
     compile_cache.from_args(a)
     out = Path(a.out)

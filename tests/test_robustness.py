@@ -491,7 +491,8 @@ def test_usage_errors_are_one_line(capsys):
               (report.main, [], "required: DIR")]
     cases += [(sweep.main, ["--runs", "zero"], "--runs"),
               (claims.main, ["--runs", "2"], "--runs 2: allowed an integer >= 3"),
-              (fidelity.main, ["--runs", "1"], "--runs 1: allowed an integer >= 3")]
+              (fidelity.main, ["--runs", "1"], "--runs 1: allowed an integer >= 3"),
+              (calibrate.main, ["--runs", "1"], "--runs 1: allowed an integer >= 2")]
     for main, argv, words in cases:
         with pytest.raises(SystemExit) as e:
             main(argv)
