@@ -25,17 +25,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m mjxswarm",
         description="Run the paper's 18 settings (figures 3-10) and print both metrics.")
-    parser.add_argument("--runs", type=int, default=40, help="runs per setting (default 40)")
+    parser.add_argument("--runs", type=mio.int_flag("--runs", 1), default=40,
+                        help="runs per setting (default 40)")
     parser.add_argument("--seconds", type=float, default=180.0,
                         help="episode length in simulated seconds (default 180)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    parser.add_argument("--seed", type=mio.int_flag("--seed", 0, mio.MAX_SEED), default=0,
+                        help="base seed (default 0)")
     parser.add_argument("--camera", choices=("occlusion", "interval"), default="occlusion",
                         help="camera model (default occlusion)")
     mio.one_line_parser_error(parser)
     args = parser.parse_args(argv)
     host.use_cores_for(parser)
-    if args.runs < 1:
-        parser.error(f"--runs {args.runs}: allowed an integer >= 1")
     try:
         config = Config(horizon_s=args.seconds, camera=args.camera)
     except ValueError as e:

@@ -427,7 +427,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mjxswarm.calibrate", description=__doc__.split("\n\n")[0])
     p.add_argument("file", nargs="?", help="calibration file (default sweeps/pso_calibrate.toml)")
     p.add_argument("--out", default="results/calibration", help="output folder")
-    p.add_argument("--seed", type=int, help="seed of the calibration runs (default: the file's)")
+    p.add_argument("--seed", type=io.int_flag("--seed", 0, io.MAX_SEED),
+                   help="seed of the calibration runs (default: the file's)")
     p.add_argument("--runs", type=int, help="runs per setting (default: the file's)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing calibration.json")
     p.add_argument("--resume", action="store_true",

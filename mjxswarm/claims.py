@@ -667,7 +667,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", help="where to write claims.csv, claims.md, settings.csv (default RESULTS/claims)")
     p.add_argument("--no-run", action="store_true", help="do not run missing sweeps (their claims are n/a)")
     p.add_argument("--runs", type=int, help="runs per setting for sweeps that have to be run (default: the file's)")
-    p.add_argument("--seed", type=int, help="seed for sweeps that have to be run (default: the file's)")
+    p.add_argument("--seed", type=mio.int_flag("--seed", 0, mio.MAX_SEED),
+                   help="seed for sweeps that have to be run (default: the file's)")
     p.add_argument("--model", default="default", choices=MODELS,
                    help="model choices for sweeps that have to be run: the sweep files' (default), "
                         "the original code's (reference: Config.reference()) or the original code's "

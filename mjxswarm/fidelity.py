@@ -126,7 +126,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mjxswarm.fidelity", description=__doc__.split("\n\n")[0])
     p.add_argument("file", nargs="?", help="variants file (default sweeps/fidelity.toml)")
     p.add_argument("--out", default="results/fidelity", help="folder for the variants' runs and the table")
-    p.add_argument("--seed", type=int, help="seed of every run (default: the file's)")
+    p.add_argument("--seed", type=mio.int_flag("--seed", 0, mio.MAX_SEED),
+                   help="seed of every run (default: the file's)")
     p.add_argument("--runs", type=int, help="runs per setting (default: the sweep files')")
     p.add_argument("--all-sweeps", action="store_true", help="also the claims_* sweeps (4 more per variant)")
     p.add_argument("--boot", type=int, default=200)

@@ -489,6 +489,26 @@ class plain_warnings:
         return False
 
 
+def int_flag(flag: str, lo: int, hi: int | None = None):
+    """An argparse `type` for an integer flag in lo..hi: a bad value is refused where it
+    enters, naming the flag, the value and what is allowed."""
+    import argparse
+
+    def parse(s: str) -> int:
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} {s!r}: expected an integer") from None
+        if v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" + (f" and <= {hi}" if hi is not None else "")
+            raise argparse.ArgumentTypeError(f"{flag} {v}: out of range, allowed {rng}")
+        return v
+    return parse
+
+
+MAX_SEED = 2**32 - 1   # run keys use 32-bit words (sim.MAX_ID): larger seeds would wrap
+
+
 def one_line_parser_error(parser) -> None:
     """Make an argparse parser report a usage error as one line ("error: ...; see
     --help") with exit status 2, instead of the usage block."""

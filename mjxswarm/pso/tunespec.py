@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import presets
+from ..io import MAX_SEED   # run keys use 32-bit words: larger seeds would wrap
 from ..config import PARAM_NAMES, Config, Params
 from ..spec import BASE_KEYS, CONFIG_KEYS, Spec, SpecError, base_table, config_table
 from ..spec import load as load_spec
@@ -52,7 +53,6 @@ from .space import SCALES, Dimension, Space
 METRICS = ("tasks_per_min", "one_minus_d_per_n")
 DEFAULT_SCALES = {"tasks_per_min": 10.0, "one_minus_d_per_n": 1.0}
 MODES = ("weighted", "pareto")
-MAX_SEED = 2**32 - 1   # run keys use 32-bit words: larger seeds would wrap
 
 # Fields that make a strategy what it is; a strategy may search (and set nonzero) only its
 # own. Other fields (theta, steepness, theta_up, saturation, ...) are free everywhere.

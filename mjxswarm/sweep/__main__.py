@@ -21,19 +21,6 @@ from .run import _say, run
 
 # ---- command line -------------------------------------------------------------------
 
-def _int_flag(flag: str, lo: int, hi: int | None = None):
-    def parse(s: str) -> int:
-        try:
-            v = int(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} {s!r}: expected an integer") from None
-        if v < lo or (hi is not None and v > hi):
-            rng = f">= {lo}" + (f" and <= {hi}" if hi is not None else "")
-            raise argparse.ArgumentTypeError(f"{flag} {v}: out of range, allowed {rng}")
-        return v
-    return parse
-
-
 def _float_flag(flag: str):
     def parse(s: str) -> float:
         try:
@@ -68,16 +55,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("file", nargs="?", metavar="FILE",
                    help="sweep file, or the name of one in sweeps/ (e.g. fig3_4_fixed); "
                         "default: sweeps/paper.toml (all 18 settings of the paper)")
-    p.add_argument("--runs", type=_int_flag("--runs", 1, MAX_RUNS), metavar="N",
+    p.add_argument("--runs", type=mio.int_flag("--runs", 1, MAX_RUNS), metavar="N",
                    help="runs per setting (overrides the file's `runs`; default there: 40)")
-    p.add_argument("--seed", type=_int_flag("--seed", 0, 2**31 - 1), metavar="S",
+    p.add_argument("--seed", type=mio.int_flag("--seed", 0, 2**31 - 1), metavar="S",
                    help="base seed (overrides the file's `seed`); run keys depend only on "
                         "(seed, setting, run)")
     p.add_argument("--backend", choices=BACKENDS, metavar="B",
                    help=f"physics backend, one of {', '.join(BACKENDS)} (overrides the file)")
     p.add_argument("--out", default="results", metavar="DIR",
                    help="output folder; results go to DIR/<name>/ (default: results)")
-    p.add_argument("--chunk-size", type=_int_flag("--chunk-size", 1), metavar="RUNS",
+    p.add_argument("--chunk-size", type=mio.int_flag("--chunk-size", 1), metavar="RUNS",
                    help="runs per compiled call, overriding the automatic choice (which fits "
                         "a memory budget and keeps devices busy); all chunks have this size, "
                         "the last one padded")
