@@ -260,6 +260,7 @@ class Evaluations:
         self.calls = [(k, np.asarray(v, np.float64)) for k, v in calls]
         self.kept = len(self.calls)     # calls loaded from an earlier run
         self.reused = 0                 # calls of this run answered from them
+        self.made_at: str | None = None  # the git revision that computed the loaded calls
         self._next = 0
 
     @classmethod
@@ -271,6 +272,7 @@ class Evaluations:
             with np.load(path, allow_pickle=False) as z:
                 saved = str(z["fingerprint"])
                 keys, sizes, losses = z["keys"], z["sizes"], z["losses"]
+                made_at = str(z["git_revision"]) if "git_revision" in z.files else ""
             if keys.ndim != 1 or sizes.shape != keys.shape or sizes.sum() != losses.size \
                     or (sizes < 1).any():
                 raise ValueError("keys, sizes and losses disagree")
@@ -284,7 +286,9 @@ class Evaluations:
                              "evaluations (the file, --seed, --runs or the package version "
                              "changed); rerun without --resume to start over, or pass "
                              "another --out")
-        return cls(path, fingerprint, calls)
+        out = cls(path, fingerprint, calls)
+        out.made_at = made_at or None
+        return out
 
     def loss(self, stage: str, values: Any, compute: Callable[[np.ndarray], Any]) -> np.ndarray:
         """The next objective call: the saved losses if the saved call at this place asked
@@ -303,6 +307,7 @@ class Evaluations:
             from . import io as mio
             buf = BytesIO()
             np.savez(buf, fingerprint=np.array(self.fingerprint),
+                     git_revision=np.array(mio.git_revision() or ""),
                      keys=np.array([k for k, _ in self.calls], dtype=str),
                      sizes=np.array([v.size for _, v in self.calls], np.int64),
                      losses=np.concatenate([v.ravel() for _, v in self.calls]))
@@ -402,11 +407,15 @@ def format_markdown(result: Mapping, spec: Mapping, seed: int, runs: int) -> str
 def _calibrate_into(out: Path, spec: Mapping, seed: int, runs: int, resume: bool) -> dict:
     """calibrate(), its losses kept in OUT/evaluations.npz: continued with resume, else
     started over (saying so if an unfinished run's are discarded)."""
+    from . import io
     store, fp = out / EVALUATIONS, fingerprint(spec, seed, runs, PAPER_LABELS)
     if resume and store.is_file():
         evaluations = Evaluations.load(store, fp)
         print(f"resuming: {evaluations.kept} objective calls of the earlier run kept ({store})",
               flush=True)
+        if evaluations.made_at != io.git_revision():
+            print(f"note: resuming losses computed at git revision {evaluations.made_at}; this "
+                  f"code is {io.git_revision()}", flush=True)
     else:
         if resume:
             print(f"note: nothing to resume in {out}; starting from the beginning", flush=True)
