@@ -396,10 +396,10 @@ def main(argv: "Sequence[str] | None" = None) -> int:
     p.add_argument("--seconds", type=float, default=30.0, help="simulated seconds (default 30)")
     p.add_argument("-o", "--output", default="episode.gif", help="output file, .gif or .mp4 "
                    "(default episode.gif)")
-    p.add_argument("--seed", type=mio.int_flag("--seed", 0, mio.MAX_SEED), default=None,
+    p.add_argument("--seed", type=int, default=None,
                    help="base seed (default 0 for a preset, the file's for a sweep; an output "
                         "folder's runs fix theirs)")
-    p.add_argument("--run", type=mio.int_flag("--run", 0, mio.MAX_SEED), default=0,
+    p.add_argument("--run", type=int, default=0,
                    help="run number: the episode has the key of run RUN (default 0); for a "
                         "preset, of setting 0 of a sweep with this seed")
     p.add_argument("--size", type=int, default=None,

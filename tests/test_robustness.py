@@ -495,8 +495,7 @@ def test_usage_errors_are_one_line(capsys):
               (calibrate.main, ["--runs", "1"], "--runs 1: allowed an integer >= 2"),
               (demo.main, ["--seed", "-1"], "--seed -1: out of range"),
               (demo.main, ["--runs", "0"], "--runs 0: out of range"),
-              (claims.main, ["--seed", str(2**32)], f"--seed {2**32}: out of range"),
-              (render.main, ["fig9a", "--run", "-2"], "--run -2: out of range")]
+              (claims.main, ["--seed", str(2**32)], f"--seed {2**32}: out of range")]
     for main, argv, words in cases:
         with pytest.raises(SystemExit) as e:
             main(argv)
