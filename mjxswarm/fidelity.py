@@ -130,11 +130,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="seed of every run (default: the file's)")
     p.add_argument("--runs", type=int, help="runs per setting (default: the sweep files')")
     p.add_argument("--all-sweeps", action="store_true", help="also the claims_* sweeps (4 more per variant)")
-    p.add_argument("--boot", type=int, default=200)
+    p.add_argument("--boot", type=int, default=200, help="bootstrap resamples for robustness (default 200)")
     compile_cache.add_flag(p)
     mio.one_line_parser_error(p)
     a = p.parse_args(argv)
     claims.check_runs(p, a.runs)
+    if a.boot < 10:
+        p.error(f"--boot {a.boot}: allowed an integer >= 10")
     host.use_cores_for(p)
     compile_cache.from_args(a)
     try:

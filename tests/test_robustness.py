@@ -492,6 +492,7 @@ def test_usage_errors_are_one_line(capsys):
     cases += [(sweep.main, ["--runs", "zero"], "--runs"),
               (claims.main, ["--runs", "2"], "--runs 2: allowed an integer >= 3"),
               (fidelity.main, ["--runs", "1"], "--runs 1: allowed an integer >= 3"),
+              (fidelity.main, ["--boot", "1"], "--boot 1: allowed an integer >= 10"),
               (calibrate.main, ["--runs", "1"], "--runs 1: allowed an integer >= 2"),
               (demo.main, ["--seed", "-1"], "--seed -1: out of range"),
               (demo.main, ["--runs", "0"], "--runs 0: out of range"),
