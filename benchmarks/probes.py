@@ -200,6 +200,19 @@ horizon_s = 2.56\nn_events = 2\nn_robots = 2\n[search.theta]\nlower = 3.0\nupper
 particles = 2\niterations = {it}\nruns = 2\nfinal_runs = 3\nfinal_candidates = 1\nseed = 3\n"""
 
 
+CALIBRATION = """model = "reference"
+config = { wheel_noise = "slip", horizon_s = 6.4 }
+seed = 1
+runs = 3
+[search]
+wheel_slip = [0.0, 0.25]
+[pso]
+particles = 2
+iterations = 1
+final_candidates = 0
+"""
+
+
 def cli(module, args, env, **kw):
     return subprocess.run([sys.executable, "-m", module, *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=600, **kw)
@@ -237,6 +250,40 @@ def cli_probes(tmp: Path, env):
                  ["missing.toml"]):
         judge_cli("CLI arguments", cli("mjxswarm.pso", [p, *args], env) if args[0] != "missing.toml"
                   else cli("mjxswarm.pso", args, env), f"pso {' '.join(args)}")
+    # the other command lines: bad flags and values where they enter, missing inputs
+    other = [("mjxswarm", a) for a in (["--bogus"], ["--seed", "-1"], ["--seed", str(2**32)],
+                                       ["--runs", "0"], ["--runs", "x"], ["--seconds", "nan"])]
+    for m in ("mjxswarm.claims", "mjxswarm.fidelity", "mjxswarm.calibrate"):
+        other += [(m, a) for a in (["--bogus"], ["--seed", "-1"], ["--seed", str(2**32)],
+                                   ["--runs", "0"], ["--runs", "x"])]
+    other += [("mjxswarm.claims", ["--runs", "2"]), ("mjxswarm.fidelity", ["--boot", "1"]),
+              ("mjxswarm.claims", [tmp / "nowhere", "--no-run"]),
+              ("mjxswarm.calibrate", [tmp / "missing.toml"]),
+              ("mjxswarm.compare", [tmp / "nowhere", tmp / "nowhere2"]),
+              ("mjxswarm.compare", ["--bogus"]), ("mjxswarm.report", [tmp / "nowhere"]),
+              ("mjxswarm.report", []), ("mjxswarm.render", ["fig99z"]),
+              ("mjxswarm.render", ["fig9a", "--seed", "-1"]), ("mjxswarm.render", ["fig9a", "--run", "-1"]),
+              ("mjxswarm.render", ["fig9a", "-o", tmp / "x.avi"]),
+              ("mjxswarm.render", ["fig9a", "--bogus"])]
+    for module, args in other:
+        judge_cli("other command lines", cli(module, args, env),
+                  f"{module} {' '.join(map(str, args))[:60]}")
+    # calibrate --resume from a damaged or foreign evaluations.npz
+    from mjxswarm import calibrate as mcal
+    cal = tmp / "cal.toml"
+    cal.write_text(CALIBRATION)
+    spec = mcal.load_file(cal)
+    for what, data in (("garbage", b"garbage"), ("empty", b""), ("another seed's", None)):
+        d = tmp / f"cal_{what.split()[0].strip(chr(39))}"
+        d.mkdir(exist_ok=True)
+        store = d / mcal.EVALUATIONS
+        if data is None:
+            mcal.Evaluations(store, mcal.fingerprint(spec, 9, 3, mcal.PAPER_LABELS)).loss(
+                "s", [[0.1]], lambda v: np.array([1.0]))
+        else:
+            store.write_bytes(data)
+        judge_cli("corrupt state", cli("mjxswarm.calibrate", [cal, "--out", d, "--resume"], env),
+                  f"evaluations.npz {what}")
     # corrupt state: a finished run of each, then damaged state and --resume
     out = tmp / "state"
     assert cli("mjxswarm.sweep", [f, "--out", out, "--quiet", "--chunk-size", "2"], env).returncode == 0
