@@ -200,19 +200,6 @@ horizon_s = 2.56\nn_events = 2\nn_robots = 2\n[search.theta]\nlower = 3.0\nupper
 particles = 2\niterations = {it}\nruns = 2\nfinal_runs = 3\nfinal_candidates = 1\nseed = 3\n"""
 
 
-CALIBRATION = """model = "reference"
-config = { wheel_noise = "slip", horizon_s = 6.4 }
-seed = 1
-runs = 3
-[search]
-wheel_slip = [0.0, 0.25]
-[pso]
-particles = 2
-iterations = 1
-final_candidates = 0
-"""
-
-
 def cli(module, args, env, **kw):
     return subprocess.run([sys.executable, "-m", module, *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=600, **kw)
@@ -270,8 +257,8 @@ def cli_probes(tmp: Path, env):
                   f"{module} {' '.join(map(str, args))[:60]}")
     # calibrate --resume from a damaged or foreign evaluations.npz
     from mjxswarm import calibrate as mcal
-    cal = tmp / "cal.toml"
-    cal.write_text(CALIBRATION)
+    from mjxswarm.files import sweeps_dir
+    cal = sweeps_dir() / "pso_calibrate.toml"   # refused before any work, so the shipped file
     spec = mcal.load_file(cal)
     for what, data in (("garbage", b"garbage"), ("empty", b""), ("another seed's", None)):
         d = tmp / f"cal_{what.split()[0].strip(chr(39))}"

@@ -254,14 +254,15 @@ class Evaluations:
     another calibration's is refused, never mixed in."""
 
     def __init__(self, path: str | Path | None, fingerprint: str,
-                 calls: Sequence[tuple[str, np.ndarray]] = ()):
+                 calls: Sequence[tuple[str, np.ndarray]] = (), made_at: str | None = None):
         self.path = None if path is None else Path(path)
         self.fingerprint = fingerprint
         self.calls = [(k, np.asarray(v, np.float64)) for k, v in calls]
         self.kept = len(self.calls)     # calls loaded from an earlier run
+        self.made_at = made_at          # the git revision that computed them
         self.reused = 0                 # calls of this run answered from them
-        self.made_at: str | None = None  # the git revision that computed the loaded calls
         self._next = 0
+        self._revision: str | None = None   # this code's, asked once when first saving
 
     @classmethod
     def load(cls, path: str | Path, fingerprint: str) -> "Evaluations":
@@ -286,9 +287,7 @@ class Evaluations:
                              "evaluations (the file, --seed, --runs or the package version "
                              "changed); rerun without --resume to start over, or pass "
                              "another --out")
-        out = cls(path, fingerprint, calls)
-        out.made_at = made_at or None
-        return out
+        return cls(path, fingerprint, calls, made_at or None)
 
     def loss(self, stage: str, values: Any, compute: Callable[[np.ndarray], Any]) -> np.ndarray:
         """The next objective call: the saved losses if the saved call at this place asked
@@ -305,9 +304,11 @@ class Evaluations:
         self.calls.append((key, losses.copy()))
         if self.path is not None:
             from . import io as mio
+            if self._revision is None:
+                self._revision = mio.git_revision() or ""
             buf = BytesIO()
             np.savez(buf, fingerprint=np.array(self.fingerprint),
-                     git_revision=np.array(mio.git_revision() or ""),
+                     git_revision=np.array(self._revision),
                      keys=np.array([k for k, _ in self.calls], dtype=str),
                      sizes=np.array([v.size for _, v in self.calls], np.int64),
                      losses=np.concatenate([v.ravel() for _, v in self.calls]))
@@ -464,10 +465,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             result = _calibrate_into(out, spec, seed, runs, a.resume)
     except (KeyboardInterrupt, io.Terminated) as e:
         return io.cli_failure(e, saved)
-    except io.OutputLocked as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, io.OutputLocked) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     io.atomic_write_json(out / "calibration.json", {

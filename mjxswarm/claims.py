@@ -442,31 +442,29 @@ def _run_or_resume(msweep, sw, folder: Path, model: str, quiet: bool) -> None:
     there (an interrupted report: rerunning the command goes on where it stopped). An
     unfinished run of the sweep made otherwise (another seed, model, runs, ...) is refused
     rather than discarded or mixed in; one whose plan is damaged is started over."""
-    chunks = sorted((folder / "chunks").glob("chunk_*.parquet"))
     resume = (folder / "chunks" / "plan.json").is_file()
     if not quiet:
-        what = (f"resuming sweep {sw.name} ({len(chunks)} finished chunk file(s) there)" if resume
+        n = len(list((folder / "chunks").glob("chunk_*.parquet")))
+        what = (f"resuming sweep {sw.name} ({n} finished chunk file(s) there)" if resume
                 else f"running sweep {sw.name}")
         print(f"claims: {what} ({sw.n_settings} settings x {sw.runs} runs, {model} model, seed "
               f"{sw.seed}) into {folder}", flush=True)
     try:
-        msweep.run(sw, folder.parent, quiet=True, resume=resume)
-    except msweep.SweepError as e:
-        if getattr(e, "damaged", False):   # its chunks cannot be trusted to belong
-            if not quiet:
+        try:
+            msweep.run(sw, folder.parent, quiet=True, resume=resume)
+        except msweep.SweepError as e:
+            if not e.damaged:
+                raise
+            if not quiet:   # its chunks cannot be trusted to belong
                 print(f"claims: {folder / 'chunks' / 'plan.json'} is damaged; starting sweep "
                       f"{sw.name} over", flush=True)
-            try:
-                msweep.run(sw, folder.parent, quiet=True)
-            except msweep.SweepError as again:   # another writer holds the folder, ...
-                raise ValueError(str(again)) from None
-            return
-        changed = getattr(e, "changed", None)
-        if changed is None:                  # another writer holds the folder, ...
+            msweep.run(sw, folder.parent, quiet=True)
+    except msweep.SweepError as e:
+        if e.changed is None:                # another writer holds the folder, ...
             raise ValueError(str(e)) from None
         raise ValueError(
             f"{folder} holds an unfinished run of sweep {sw.name} made otherwise than asked "
-            f"({changed}); pass another RESULTS folder, or --model/--seed/--runs as that run "
+            f"({e.changed}); pass another RESULTS folder, or --model/--seed/--runs as that run "
             "had them, or delete the folder to start it over") from None
 
 
@@ -657,6 +655,8 @@ def check_runs(parser, runs: int | None) -> None:
                      f"{MIN_RUNS} runs per setting)")
 
 
+@mio.one_line_on_signals("the finished sweeps and their finished chunks are saved",
+                         "rerun the same command to continue")
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m mjxswarm.claims",
@@ -683,12 +683,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"--boot {a.boot}: allowed an integer >= 10")
     check_runs(p, a.runs)
     try:
-        with mio.sigterm_raises():
-            res = run(a.results, out=a.out, run_missing=not a.no_run, runs=a.runs, seed=a.seed,
-                      model=a.model, n_boot=a.boot, quiet=a.quiet)
-    except (KeyboardInterrupt, mio.Terminated) as e:
-        return mio.cli_failure(e, "the finished sweeps and their finished chunks are saved",
-                               how="rerun the same command to continue")
+        res = run(a.results, out=a.out, run_missing=not a.no_run, runs=a.runs, seed=a.seed,
+                  model=a.model, n_boot=a.boot, quiet=a.quiet)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -120,6 +120,8 @@ def format_markdown(table: pd.DataFrame, first: str) -> str:
     return "\n".join(lines)
 
 
+@mio.one_line_on_signals("each variant's finished sweeps and chunks are saved",
+                         "rerun the same command to continue")
 def main(argv: Sequence[str] | None = None) -> int:
     from . import compile_cache, host
     from . import sweep as msweep
@@ -140,24 +142,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     host.use_cores_for(p)
     compile_cache.from_args(a)
     try:
-        with mio.sigterm_raises():
-            path = Path(a.file) if a.file else msweep.sweeps_dir() / "fidelity.toml"
-            top, variants = load_variants(path)
-            seed = a.seed if a.seed is not None else top.get("seed")
-            runs = a.runs if a.runs is not None else top.get("runs")
-            out = Path(a.out)
-            reports = {}
-            for i, v in enumerate(variants, 1):
-                print(f"[{i}/{len(variants)}] {v.name}: {v.description}", flush=True)
-                reports[v.name] = claims.run(
-                    out / v.name, model=v.model, config_changes=v.config, param_changes=v.params,
-                    seed=seed, runs=runs,
-                    sweeps=None if a.all_sweeps else ("paper",), n_boot=a.boot, quiet=True)
-                k, m = claims.count(reports[v.name]["ours"])
-                print(f"    {k} of {m} claims hold", flush=True)
-    except (KeyboardInterrupt, mio.Terminated) as e:
-        return mio.cli_failure(e, "each variant's finished sweeps and chunks are saved",
-                               how="rerun the same command to continue")
+        path = Path(a.file) if a.file else msweep.sweeps_dir() / "fidelity.toml"
+        top, variants = load_variants(path)
+        seed = a.seed if a.seed is not None else top.get("seed")
+        runs = a.runs if a.runs is not None else top.get("runs")
+        out = Path(a.out)
+        reports = {}
+        for i, v in enumerate(variants, 1):
+            print(f"[{i}/{len(variants)}] {v.name}: {v.description}", flush=True)
+            reports[v.name] = claims.run(
+                out / v.name, model=v.model, config_changes=v.config, param_changes=v.params,
+                seed=seed, runs=runs,
+                sweeps=None if a.all_sweeps else ("paper",), n_boot=a.boot, quiet=True)
+            k, m = claims.count(reports[v.name]["ours"])
+            print(f"    {k} of {m} claims hold", flush=True)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@ the old file or the whole new one, never a torn one, even after kill -9 or power
 """
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
 import json
@@ -66,8 +67,12 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def _atomic(path, write) -> Path:
-    """Call write(file object opened "wb") on a temp file next to `path`, then rename."""
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike):
+    """A temporary file next to `path` (`.<name>.<random>.tmp`, the user's umask) for a
+    writer that needs a path of its own (ffmpeg): on a clean exit from the block it is
+    fsynced and renamed onto `path`; on any exception, Ctrl-C included, it is removed and
+    `path` is left as it was."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -76,10 +81,13 @@ def _atomic(path, write) -> Path:
             os.fchmod(fd, file_mode())   # mkstemp makes 0600; use the user's umask
         except (AttributeError, OSError):  # pragma: no cover (Windows)
             pass
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        os.close(fd)
+        yield Path(tmp)
+        fd = os.open(tmp, os.O_RDWR)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -88,7 +96,13 @@ def _atomic(path, write) -> Path:
             pass
         raise
     _fsync_dir(path.parent)
-    return path
+
+
+def _atomic(path, write) -> Path:
+    """Call write(file object opened "wb") on a temp file next to `path`, then rename."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        write(f)
+    return Path(path)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -449,8 +463,9 @@ def check_terminated() -> None:
 def one_line_on_signals(saved: str, how: str):
     """Decorator for a command line's `main(argv) -> int`: Ctrl-C and SIGTERM end it with
     `cli_failure`'s one line (130 / 143, `saved` and `how` as there) instead of a
-    traceback or an abrupt kill. For the short commands; the long ones (sweep, PSO,
-    reports) handle them where they know what is saved."""
+    traceback or an abrupt kill. (The sweep and PSO command lines end themselves, in the
+    `except` of their other errors; calibrate too, its `saved` naming the output folder it
+    parses.)"""
     import functools
 
     def wrap(main):
@@ -506,7 +521,7 @@ def int_flag(flag: str, lo: int, hi: int | None = None):
     return parse
 
 
-MAX_SEED = 2**32 - 1   # run keys use 32-bit words (sim.MAX_ID): larger seeds would wrap
+MAX_SEED = 2**32 - 1   # run keys use 32-bit words: larger seeds (and sim.MAX_ID ids) would wrap
 
 
 def one_line_parser_error(parser) -> None:

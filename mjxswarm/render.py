@@ -21,7 +21,6 @@ import atexit
 import functools
 import io
 import math
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -262,12 +261,10 @@ def episode_video(config: Config, trajectory: Rollout | StepInfo, path: str | Pa
                          ".gif without it")
     h = int(size) + 16
     h_even, w_even = h + h % 2, int(size) + int(size) % 2     # H.264 wants even sizes
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
-           "-s", f"{w_even}x{h_even}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p",
-           "-f", "mp4", str(tmp)]
-    try:
+    with mio.atomic_path(path) as tmp:
+        cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
+               "-s", f"{w_even}x{h_even}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p",
+               "-f", "mp4", str(tmp)]
         with subprocess.Popen(cmd, stdin=subprocess.PIPE) as proc:
             for img in frames:
                 canvas = np.full((h_even, w_even, 3), 255, np.uint8)
@@ -276,10 +273,6 @@ def episode_video(config: Config, trajectory: Rollout | StepInfo, path: str | Pa
             proc.stdin.close()
             if proc.wait() != 0:
                 raise RuntimeError(f"ffmpeg failed writing {path}")
-        os.chmod(tmp, mio.file_mode())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -250,11 +250,9 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
                 raise ValueError("bad fields")
         except (OSError, ValueError, KeyError, TypeError) as e:
             if resume:
-                err = SweepError(
+                raise SweepError(
                     f"cannot --resume {folder}: {plan_path} is damaged ({type(e).__name__}: "
-                    f"{e}); rerun without --resume to start over")
-                err.damaged = True   # for callers that start over themselves (the claims)
-                raise err from None
+                    f"{e}); rerun without --resume to start over", damaged=True) from None
             previous = None
     finished = folder / "manifest.json"
     if finished.is_file() and not overwrite and not (resume and previous is not None) \
@@ -275,11 +273,10 @@ def _run(sweep: Sweep, out: str | os.PathLike = "results", *, chunk_size: int | 
             detail = "; ".join(
                 f"{what[k]}: {_short(k, old.get(k))} then, {_short(k, fingerprint[k])} now"
                 for k in changed)
-            err = SweepError(
+            raise SweepError(
                 f"cannot --resume {folder}: the sweep changed since that run started "
-                f"({detail}). Rerun without --resume to start over, or pass another --out.")
-            err.changed = detail   # for callers that word their own advice (the claims)
-            raise err
+                f"({detail}). Rerun without --resume to start over, or pass another --out.",
+                changed=detail)
         if chunk_size is not None and chunk_size != previous["chunk_size"]:
             raise SweepError(
                 f"cannot --resume {folder} with --chunk-size {chunk_size}: it was started with "

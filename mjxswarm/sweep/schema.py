@@ -30,7 +30,13 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
 class SweepError(RuntimeError):
-    """A sweep that cannot run as asked (e.g. --resume of a changed sweep file)."""
+    """A sweep that cannot run as asked (e.g. --resume of a changed sweep file). For
+    callers that word their own advice (the claims report): `changed` says what differs
+    from the run a --resume would continue, `damaged` that its plan.json is unreadable."""
+
+    def __init__(self, message: str, *, changed: str | None = None, damaged: bool = False):
+        super().__init__(message)
+        self.changed, self.damaged = changed, damaged
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
