@@ -521,7 +521,7 @@ def int_flag(flag: str, lo: int, hi: int | None = None):
     return parse
 
 
-MAX_SEED = 2**32 - 1   # run keys use 32-bit words: larger seeds (and sim.MAX_ID ids) would wrap
+MAX_SEED = 2**32 - 1   # run keys use 32-bit words (sim.MAX_ID, a layer io may not import): larger seeds would wrap
 
 
 def one_line_parser_error(parser) -> None:

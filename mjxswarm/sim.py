@@ -13,7 +13,6 @@ import pandas as pd
 
 from . import comms, controller, events, execution, metrics, neighbours, numerics, presets, prng, sensing
 from .budget import memory_budget, per_arena_bytes
-from .io import MAX_SEED
 from .config import PARAM_NAMES, Config, Params
 from .execution import Plan, plan_for
 from .physics import backend, kinematics
@@ -444,7 +443,7 @@ def _run_keys(seed: int, settings: jax.Array, runs: jax.Array) -> jax.Array:
 
 # Run keys fold 32-bit words: seeds, setting ids and run numbers are in 0 .. 2**32 - 1
 # (beyond, they would wrap: seed 2**32 would be seed 0).
-MAX_ID = MAX_SEED   # io.MAX_SEED: seeds, setting ids and run numbers alike
+MAX_ID = 2**32 - 1
 
 
 def check_id(name: str, value: Any, lo: int = 0, hi: int = MAX_ID) -> int:
