@@ -67,10 +67,6 @@ def api_probes():
     # Params: every field x every bad value (a few are valid for some fields: skipped)
     for name, _, lo, hi, allow_inf, _ in _PARAM_SPEC:
         for v in BAD_NUMBERS + ([2.7] if name == "process_steps" else []):
-            try:
-                ok = Params(**{name: v}) is not None
-            except Exception:
-                ok = False
             valid = _valid_param(name, lo, hi, allow_inf, v)
             if valid:
                 continue

@@ -31,8 +31,6 @@ same result as an uninterrupted one.
 from __future__ import annotations
 
 import argparse
-import itertools
-import math
 import sys
 import time
 import tomllib

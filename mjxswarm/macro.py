@@ -383,7 +383,6 @@ def _step(config: Config, opt: Options, geo: Geometry, params: Params, kin: Kine
     # --- rates (1/s) ---
     delay = params.search_delay * dt
     has_delay = delay > 0
-    r_d = 1.0 / jnp.maximum(delay, 1e-6)
     tau_a = jnp.maximum(s_a.t_find + (1 - s_a.p_find) * t_scan, 1e-3)
     r_a = 1.0 / tau_a
     # processing flux of the swarm (events/s) feeds respawns into stuck robots' range

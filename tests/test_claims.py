@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -11,7 +10,6 @@ import pytest
 
 from mjxswarm import claims, metrics, presets, sweep
 from mjxswarm.claims import Claim, check_claim
-from mjxswarm.config import Config
 
 RNG = np.random.default_rng(0)
 

@@ -27,7 +27,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import mjxswarm
 from mjxswarm import io as mio
 from mjxswarm import sweep
 from mjxswarm.config import (_PARAM_SPEC, PARAM_MAX, PARAM_MIN_POSITIVE, PROCESS_STEPS_MAX,

@@ -44,7 +44,7 @@ from typing import Any
 from .. import presets
 from ..io import MAX_SEED   # run keys use 32-bit words: larger seeds would wrap
 from ..config import PARAM_NAMES, Config, Params
-from ..spec import BASE_KEYS, CONFIG_KEYS, Spec, SpecError, base_table, config_table
+from ..spec import Spec, SpecError, base_table, config_table
 from ..spec import load as load_spec
 from ..spec import loads as loads_spec
 from .core import BOUNDS_MODES, INITIAL, TOPOLOGIES, PSOOptions

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-from ..budget import memory_budget, per_arena_bytes  # noqa: F401  (the budget's inputs)
-
 
 # Arenas per device from which a call is no longer overhead-bound, and the most worth
 # putting in one chunk (larger gives no speed, only coarser progress and resume).

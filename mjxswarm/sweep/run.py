@@ -18,7 +18,8 @@ from .. import execution
 from .. import metrics as mmetrics
 from ..config import PARAM_NAMES
 from .schema import Sweep, SweepError
-from .plan import auto_chunk_size, memory_budget, per_arena_bytes, plan_chunks
+from ..budget import memory_budget, per_arena_bytes
+from .plan import auto_chunk_size, plan_chunks
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
