@@ -13,7 +13,12 @@ the first row is the paper's 5-robot config with the exact camera for reference.
 
 Writes a JSON of the rows (--out) and prints a markdown table. Times: compile = lower +
 compile of `evaluate_fn` (wall, and this process's CPU seconds: compile_cpu_s); run = the
-best of --repeats calls of the compiled program.
+best of --repeats calls of the compiled program, after one warm-up call. The reference
+program stays compiled and is timed again beside every row, in turn with it (row,
+reference, row, ...): the ratio column divides by that paired figure (`reference_rate`),
+not by the first row's. On the 2-core CPU the same program's speed moved by a third with
+what ran before it in the process (docs/performance.md, "Session of 2026-12-18 (eighth)"),
+so only same-moment pairs give the issue's ratio.
 """
 from __future__ import annotations
 
@@ -43,8 +48,27 @@ def config_for(n: int, camera_range: float, horizon_s: float) -> mx.Config:
                      camera_range=camera_range, horizon_s=horizon_s)
 
 
+def best_of(call, repeats: int, reference=None) -> tuple[float, float | None]:
+    """Best wall seconds of `repeats` calls of `call` (and of `reference`, timed in turn
+    with it when given)."""
+    best, best_ref = math.inf, math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        call()
+        best = min(best, time.perf_counter() - t0)
+        if reference is not None:
+            t0 = time.perf_counter()
+            reference()
+            best_ref = min(best_ref, time.perf_counter() - t0)
+    return best, (best_ref if reference is not None else None)
+
+
 def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str,
-            chain_limit: int = 0, devices: int = 1, near_candidates: int | None = None) -> dict:
+            chain_limit: int = 0, devices: int = 1, near_candidates: int | None = None,
+            reference: dict | None = None) -> dict:
+    """One row: compile and time `evaluate_fn` of `batch` arenas. With `reference` (a row
+    from an earlier call, which holds its program under "call"), that program is timed in
+    turn with this one and the row's `reference_rate` is its robot-steps/s of the moment."""
     plan = mx.plan_for(config, batch, devices).replace(neighbours=mode)
     if mode == "grid" and chain_limit:
         plan = plan.replace(chain_limit=chain_limit)
@@ -62,18 +86,16 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
     # this process's CPU seconds: on a shared machine less load-sensitive than wall time
     # (XLA's CPU compile is mostly one thread)
     compile_cpu_s = time.process_time() - c0
-    best = math.inf
-    out = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(params, keys))
-        best = min(best, time.perf_counter() - t0)
+    out = jax.block_until_ready(compiled(params, keys))   # warm-up, and the outputs
+    call = lambda: jax.block_until_ready(compiled(params, keys))  # noqa: E731
+    best, best_ref = best_of(call, repeats, reference["call"] if reference else None)
     steps = config.n_steps
     row = dict(robots=config.n_robots, events=config.n_events, arena_m=round(config.arena_size, 3),
                camera_range=config.camera_range, mode=mode, batch=batch, devices=devices, steps=steps,
                compile_s=round(compile_s, 2), compile_cpu_s=round(compile_cpu_s, 2),
                run_s=round(best, 4),
                robot_steps_per_s=batch * config.n_robots * steps / best,
+               reference_rate=(reference["robot_steps"] / best_ref if reference else None),
                tasks_per_robot=float(np.mean(np.asarray(out["tasks"])[:batch])) / config.n_robots,
                overflow=float(np.mean(np.asarray(out["neighbour_overflow"])[:batch])) if "neighbour_overflow" in out
                else 0.0)
@@ -82,6 +104,7 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
         row["cells"] = lay.robots.side
         row["capacity"] = lay.robots.capacity
         row["near_keep"] = lay.near_keep
+    row["call"], row["robot_steps"] = call, batch * config.n_robots * steps   # not written
     return row
 
 
@@ -134,12 +157,15 @@ def main(argv=None) -> None:
     rows = []
 
     def show(row):
-        print(json.dumps(row), flush=True)
-        rows.append(row)
+        rows.append({k: v for k, v in row.items() if k not in ("call", "robot_steps")})
+        print(json.dumps(rows[-1]), flush=True)
 
-    # the paper's config, exact camera, all pairs: the reference per-robot speed
-    show(dict(measure(config_for(5, math.inf, horizon), "all_pairs", total // 5, a.repeats,
-                      a.setting, devices=a.host_devices), note="exact camera"))
+    # the paper's config, exact camera, all pairs: the reference per-robot speed, its
+    # program kept to be timed again beside every row
+    ref = measure(config_for(5, math.inf, horizon), "all_pairs", total // 5, a.repeats,
+                  a.setting, devices=a.host_devices)
+    ref["reference_rate"] = ref["robot_steps_per_s"]
+    show(dict(ref, note="exact camera"))
     jobs = [(n, mode) for n in sizes for mode in ("all_pairs", "grid")
             if not (mode == "all_pairs" and n > max_ap)]
     if gpu:   # what the issue's targets need first, in case the budget runs out
@@ -151,7 +177,8 @@ def main(argv=None) -> None:
             print(f"budget of {budget:g} s spent: {n} robots {mode} not run", flush=True)
             continue
         show(measure(config_for(n, a.range, horizon), mode, max(1, total // n), a.repeats,
-                     a.setting, a.chain_limit, a.host_devices, a.near_candidates))
+                     a.setting, a.chain_limit, a.host_devices, a.near_candidates,
+                     reference=ref))
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
@@ -170,14 +197,18 @@ def main(argv=None) -> None:
             json.dump(dict(meta=meta, rows=rows), fh, indent=1)
         os.replace(tmp, a.out)
     print(f"\n{meta}\n")
-    base = rows[0]["robot_steps_per_s"]
-    print("| robots | arena (m) | path | batch | compile (s) | compile CPU (s) | robot-steps/s | vs 5-robot exact | overflow/run |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    base = rows[0]["compile_s"]
+    print("(5-robot at the time: the reference program's robot-steps/s timed in turn with the "
+          "row; vs 5-robot exact divides by it)\n")
+    print("| robots | arena (m) | path | batch | compile (s) | compile vs 5-robot | compile CPU (s) "
+          "| robot-steps/s | 5-robot at the time | vs 5-robot exact | overflow/run |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in sorted(rows, key=lambda r: (r["robots"], r["mode"] != "all_pairs" or not r.get("note"))):
         path = r["mode"] + (" (exact camera)" if r.get("note") else "")
         print(f"| {r['robots']} | {r['arena_m']} | {path} | {r['batch']} | {r['compile_s']} | "
-              f"{r.get('compile_cpu_s', float('nan'))} | "
-              f"{r['robot_steps_per_s']:.3g} | {r['robot_steps_per_s'] / base:.2f} | {r['overflow']:g} |")
+              f"{r['compile_s'] / base:.2f} | {r.get('compile_cpu_s', float('nan'))} | "
+              f"{r['robot_steps_per_s']:.3g} | {r['reference_rate']:.3g} | "
+              f"{r['robot_steps_per_s'] / r['reference_rate']:.2f} | {r['overflow']:g} |")
 
 
 if __name__ == "__main__":
