@@ -7,7 +7,7 @@ programs.
 
     PYTHONPATH=<tree> python benchmarks/hlo_bench_sim.py
 """
-import hashlib, re, sys, jax, jax.numpy as jnp, numpy as np
+import hashlib, re, jax, jax.numpy as jnp
 import mjxswarm as mx
 from mjxswarm import presets
 for name, cfg in (("default", mx.Config()), ("reference", mx.Config.reference())):

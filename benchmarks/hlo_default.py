@@ -6,7 +6,7 @@ after it: default 1025ce535af98f06, default-gpu-plan 38dfbbf28508b9f6, reference
 
     PYTHONPATH=. python benchmarks/hlo_default.py
 """
-import hashlib, re, sys, jax, jax.numpy as jnp, numpy as np
+import hashlib, re, jax, jax.numpy as jnp, numpy as np
 import mjxswarm as mx
 from mjxswarm import presets
 out = []

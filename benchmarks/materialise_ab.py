@@ -12,8 +12,8 @@ the last axis. Every program's outputs
 are compared bit for bit with the first's. Prints robot-steps/s (best of 6 calls) and
 each form's 500-robot / 5-robot ratio.
 """
-import os, time, sys, math
-import jax, jax.numpy as jnp, numpy as np
+import os, time, sys
+import jax, jax.numpy as jnp
 import mjxswarm as mx
 from mjxswarm import numerics, presets, execution
 import mjxswarm.camera, mjxswarm.neighbours, mjxswarm.events, mjxswarm.sensing, mjxswarm.prng, mjxswarm.policy, mjxswarm.sim

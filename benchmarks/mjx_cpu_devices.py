@@ -8,7 +8,7 @@ that the LAPACK kernels do not split their batch, so the two-device program retu
 import functools, json, sys, time
 from mjxswarm import host
 host.show_as(2)
-import jax, jax.numpy as jnp, numpy as np
+import jax, jax.numpy as jnp
 import mjxswarm as mx
 from mjxswarm import presets, sim
 batch = 64
