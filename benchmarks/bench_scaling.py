@@ -95,7 +95,7 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
                compile_s=round(compile_s, 2), compile_cpu_s=round(compile_cpu_s, 2),
                run_s=round(best, 4),
                robot_steps_per_s=batch * config.n_robots * steps / best,
-               reference_rate=(reference["robot_steps"] / best_ref if reference else None),
+               reference_rate=(_robot_steps(reference) / best_ref if reference else None),
                tasks_per_robot=float(np.mean(np.asarray(out["tasks"])[:batch])) / config.n_robots,
                overflow=float(np.mean(np.asarray(out["neighbour_overflow"])[:batch])) if "neighbour_overflow" in out
                else 0.0)
@@ -104,8 +104,13 @@ def measure(config: mx.Config, mode: str, batch: int, repeats: int, setting: str
         row["cells"] = lay.robots.side
         row["capacity"] = lay.robots.capacity
         row["near_keep"] = lay.near_keep
-    row["call"], row["robot_steps"] = call, batch * config.n_robots * steps   # not written
+    row["call"] = call   # the compiled program, for pairing; not written
     return row
+
+
+def _robot_steps(row: dict) -> int:
+    """Robot-steps one call of a row's program advances."""
+    return row["batch"] * row["robots"] * row["steps"]
 
 
 def main(argv=None) -> None:
@@ -157,7 +162,7 @@ def main(argv=None) -> None:
     rows = []
 
     def show(row):
-        rows.append({k: v for k, v in row.items() if k not in ("call", "robot_steps")})
+        rows.append({k: v for k, v in row.items() if k != "call"})
         print(json.dumps(rows[-1]), flush=True)
 
     # the paper's config, exact camera, all pairs: the reference per-robot speed, its

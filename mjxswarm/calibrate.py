@@ -412,9 +412,10 @@ def _calibrate_into(out: Path, spec: Mapping, seed: int, runs: int, resume: bool
         evaluations = Evaluations.load(store, fp)
         print(f"resuming: {evaluations.kept} objective calls of the earlier run kept ({store})",
               flush=True)
-        if evaluations.made_at != io.git_revision():
+        here = io.git_revision()
+        if evaluations.made_at != here:
             print(f"note: resuming losses computed at git revision {evaluations.made_at}; this "
-                  f"code is {io.git_revision()}", flush=True)
+                  f"code is {here}", flush=True)
     else:
         if resume:
             print(f"note: nothing to resume in {out}; starting from the beginning", flush=True)

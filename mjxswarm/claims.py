@@ -647,9 +647,12 @@ def _legend() -> str:
             "project has no runs of that setting or metric.")
 
 
-def check_runs(parser, runs: int | None) -> None:
-    """A command line's --runs for sweeps the claims are tested on: a claim's test needs
-    MIN_RUNS runs of each setting, so fewer would give a report of "n/a" only."""
+def check_flags(parser, runs: int | None, boot: int) -> None:
+    """A report command line's (claims, fidelity) --runs and --boot: a claim's test needs
+    MIN_RUNS runs of each setting, so fewer would give a report of "n/a" only; robustness
+    needs at least 10 bootstrap resamples."""
+    if boot < 10:
+        parser.error(f"--boot {boot}: allowed an integer >= 10")
     if runs is not None and runs < MIN_RUNS:
         parser.error(f"--runs {runs}: allowed an integer >= {MIN_RUNS} (a claim's test needs "
                      f"{MIN_RUNS} runs per setting)")
@@ -679,9 +682,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     mio.one_line_parser_error(p)
     a = p.parse_args(argv)
     host.use_cores_for(p)
-    if a.boot < 10:
-        p.error(f"--boot {a.boot}: allowed an integer >= 10")
-    check_runs(p, a.runs)
+    check_flags(p, a.runs, a.boot)
     try:
         res = run(a.results, out=a.out, run_missing=not a.no_run, runs=a.runs, seed=a.seed,
                   model=a.model, n_boot=a.boot, quiet=a.quiet)

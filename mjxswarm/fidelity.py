@@ -136,9 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     compile_cache.add_flag(p)
     mio.one_line_parser_error(p)
     a = p.parse_args(argv)
-    claims.check_runs(p, a.runs)
-    if a.boot < 10:
-        p.error(f"--boot {a.boot}: allowed an integer >= 10")
+    claims.check_flags(p, a.runs, a.boot)
     host.use_cores_for(p)
     compile_cache.from_args(a)
     try:

@@ -135,7 +135,6 @@ def test_short_command_lines_end_on_ctrl_c_and_sigterm_in_one_line(signame, code
     assert err.strip() == f"{word}: nothing; rerun it"
 
 
-
 def test_the_short_command_lines_say_what_a_ctrl_c_leaves(monkeypatch, capsys):
     """Each of the demo, compare, render and report command lines, stopped by a Ctrl-C in
     its work: exit 130 and its own one line."""
